@@ -10,6 +10,7 @@ from pipeline.cli import run_commands
 COMMANDS: dict[str, str] = {
     "synth": "pipeline.synth.cli",
     "ingest": "pipeline.ingest",
+    "import": "pipeline.importers.cli",
     "viz": "pipeline.viz.cli",
     "grid": "pipeline.classify.cli",
     "predict": "pipeline.viz.classifier",

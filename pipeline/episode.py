@@ -29,10 +29,11 @@ from mcap_ros2.writer import Writer as Ros2Writer
 from pipeline import rosmsg
 from pipeline.atomic import atomic_path
 from pipeline.errors import UserError
-from pipeline.kinect import DEPTH_HEIGHT, DEPTH_WIDTH, KINECT_V2, N_JOINTS, Intrinsics
+from pipeline.kinect import KINECT_V2, N_JOINTS, Intrinsics
 
-#: Version of the episode format; readers accept the same major version.
-FORMAT_VERSION: Final[str] = "1.0"
+#: Version of the episode format; readers accept the same major version (1.0: 512 x 424
+#: only; 1.1: any depth resolution, the optional SDK hand-state topic).
+FORMAT_VERSION: Final[str] = "1.1"
 METADATA_NAME: Final[str] = "episode"
 
 TOPIC_DEPTH: Final[str] = "/camera/depth/image_raw"
@@ -40,6 +41,7 @@ TOPIC_CAMERA_INFO: Final[str] = "/camera/depth/camera_info"
 TOPIC_JOINTS: Final[str] = "/body/joints"
 TOPIC_LABEL: Final[str] = "/hand_state/label"
 TOPIC_KEYPOSE: Final[str] = "/calibration/keypose"
+TOPIC_HAND_STATE: Final[str] = "/body/hand_state"
 
 TOPIC_TYPES: Final[dict[str, str]] = {
     TOPIC_DEPTH: "sensor_msgs/msg/Image",
@@ -47,6 +49,7 @@ TOPIC_TYPES: Final[dict[str, str]] = {
     TOPIC_JOINTS: "geometry_msgs/msg/PoseArray",
     TOPIC_LABEL: "std_msgs/msg/UInt8",
     TOPIC_KEYPOSE: "std_msgs/msg/UInt8",
+    TOPIC_HAND_STATE: "std_msgs/msg/UInt8",
 }
 
 #: Topics each kind of episode must contain.
@@ -55,12 +58,15 @@ REQUIRED_TOPICS: Final[dict[str, tuple[str, ...]]] = {
     "calibration": (TOPIC_JOINTS, TOPIC_KEYPOSE),
 }
 DEPTH_ENCODINGS: Final[tuple[str, ...]] = ("16UC1", "32FC1")
+MAX_SIDE: Final[int] = 8192  # largest depth image side accepted, pixels
 FRAME_ID: Final[str] = "kinect_depth"
 
 #: Ids become file names: letters, digits, '_' and '-', starting with a letter or digit.
 ID_PATTERN: Final[re.Pattern[str]] = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$")
 
-UNKNOWN: Final[int] = -1  # label / keypose of a frame without one
+UNKNOWN: Final[int] = -1  # label / keypose / hand state of a frame without one
+#: Kinect v2 SDK HandState codes, as the body tracker reports the right hand (TOPIC_HAND_STATE).
+HAND_STATES: Final[tuple[str, ...]] = ("Unknown", "NotTracked", "Open", "Closed", "Lasso")
 
 
 class EpisodeError(UserError):
@@ -142,9 +148,11 @@ class EpisodeMeta:
 class Frame:
     """One time step of an episode.
 
-    depth_mm: (424, 512) uint16 millimetres, 0 = no reading (None in skeleton-only sessions).
+    depth_mm: (H, W) uint16 millimetres, 0 = no reading (None in skeleton-only sessions);
+    H x W is the camera_info size (424 x 512 for Kinect v2).
     joints: (25, 3) float64 camera-space metres, Kinect JointType order, NaN = not tracked.
     label: 0 open, 1 closed, -1 unknown. keypose: prompted keypose index 0-15, -1 none.
+    hand_state: the body tracker's own right-hand state (index into HAND_STATES), -1 none.
     """
 
     stamp_ns: int
@@ -152,14 +160,15 @@ class Frame:
     joints: np.ndarray
     label: int = UNKNOWN
     keypose: int = UNKNOWN
+    hand_state: int = UNKNOWN
 
 
 @dataclass
 class Episode:
     """A whole episode in memory; arrays are stacked over the T frames.
 
-    stamps_ns (T,) int64; depth_mm (T, 424, 512) uint16 or None; joints (T, 25, 3) float64;
-    labels (T,) int8; keyposes (T,) int8 (-1 where absent).
+    stamps_ns (T,) int64; depth_mm (T, H, W) uint16 or None (H x W = intrinsics' size);
+    joints (T, 25, 3) float64; labels, keyposes, hand_states (T,) int8 (-1 where absent).
     """
 
     meta: EpisodeMeta
@@ -169,6 +178,7 @@ class Episode:
     labels: np.ndarray | None = None
     keyposes: np.ndarray | None = None
     intrinsics: Intrinsics = KINECT_V2
+    hand_states: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.stamps_ns)
@@ -179,7 +189,8 @@ class Episode:
                         None if self.depth_mm is None else self.depth_mm[t],
                         self.joints[t],
                         UNKNOWN if self.labels is None else int(self.labels[t]),
-                        UNKNOWN if self.keyposes is None else int(self.keyposes[t]))
+                        UNKNOWN if self.keyposes is None else int(self.keyposes[t]),
+                        UNKNOWN if self.hand_states is None else int(self.hand_states[t]))
 
 
 # ----------------------------------------------------------------------------- writing
@@ -222,6 +233,10 @@ def write_episode(path: str | os.PathLike[str], episode: Episode,
             if episode.keyposes is not None and frame.keypose != UNKNOWN:
                 writer.write_message(TOPIC_KEYPOSE, schemas["std_msgs/msg/UInt8"],
                                      {"data": int(frame.keypose)}, log_time=ns,
+                                     publish_time=ns, sequence=t)
+            if episode.hand_states is not None and frame.hand_state != UNKNOWN:
+                writer.write_message(TOPIC_HAND_STATE, schemas["std_msgs/msg/UInt8"],
+                                     {"data": int(frame.hand_state)}, log_time=ns,
                                      publish_time=ns, sequence=t)
             if frame.depth_mm is not None:
                 writer.write_message(TOPIC_DEPTH, schemas["sensor_msgs/msg/Image"],
@@ -289,7 +304,7 @@ class EpisodeReader:
         tol = int(0.5e9 / self.meta.fps)
         # only topics the file has: waiting for an absent one would buffer the whole episode
         side: dict[str, _Track] = {t: _Track() for t in (TOPIC_JOINTS, TOPIC_LABEL,
-                                                         TOPIC_KEYPOSE)
+                                                         TOPIC_KEYPOSE, TOPIC_HAND_STATE)
                                    if t != driver and t in self.topics}
         # a side topic that stops early must not hold frames back either: a frame is complete
         # once the driver is this far past it (side data later than that counts as missing)
@@ -325,8 +340,10 @@ class EpisodeReader:
             depth, joints = None, value
         label = side[TOPIC_LABEL].nearest(stamp, tol) if TOPIC_LABEL in side else None
         keypose = side[TOPIC_KEYPOSE].nearest(stamp, tol) if TOPIC_KEYPOSE in side else None
+        state = side[TOPIC_HAND_STATE].nearest(stamp, tol) if TOPIC_HAND_STATE in side else None
         return Frame(stamp, depth, joints, UNKNOWN if label is None else label,
-                     UNKNOWN if keypose is None else keypose)
+                     UNKNOWN if keypose is None else keypose,
+                     UNKNOWN if state is None else state)
 
     def _decoded(self) -> Iterator[tuple[str, int, Any]]:
         """(topic, header stamp ns, decoded value) in file order, one linear CRC-checked pass."""
@@ -374,9 +391,10 @@ class EpisodeReader:
         if msg.encoding not in DEPTH_ENCODINGS:
             raise EpisodeError(f"{where}: encoding {msg.encoding!r} is not supported "
                                f"(expected 16UC1 millimetres or 32FC1 metres)")
-        if (msg.width, msg.height) != (DEPTH_WIDTH, DEPTH_HEIGHT):
+        intr = self.intrinsics
+        if intr is not None and (msg.width, msg.height) != (intr.width, intr.height):
             raise EpisodeError(f"{where}: image is {msg.width}x{msg.height}, expected "
-                               f"{DEPTH_WIDTH}x{DEPTH_HEIGHT} (Kinect v2 depth)")
+                               f"{intr.width}x{intr.height} (the size in camera_info)")
         itemsize = 2 if msg.encoding == "16UC1" else 4
         if msg.step != msg.width * itemsize or len(msg.data) != msg.step * msg.height:
             raise EpisodeError(f"{where}: data length {len(msg.data)} does not match "
@@ -490,6 +508,8 @@ def read_episode(path: str | os.PathLike[str], salvage: bool = False,
         labels=np.array([f.label for f in frames], dtype=np.int8),
         keyposes=np.array([f.keypose for f in frames], dtype=np.int8),
         intrinsics=reader.intrinsics or KINECT_V2,
+        hand_states=(np.array([f.hand_state for f in frames], dtype=np.int8)
+                     if TOPIC_HAND_STATE in reader.topics else None),
     )
 
 
@@ -580,9 +600,9 @@ class _LinearPass:
 
 def _intrinsics(info: Any, path: Path) -> Intrinsics:
     k = list(info.k)
-    if (info.width, info.height) != (DEPTH_WIDTH, DEPTH_HEIGHT):
-        raise EpisodeError(f"{path}: camera_info is {info.width}x{info.height}, expected "
-                           f"{DEPTH_WIDTH}x{DEPTH_HEIGHT} (Kinect v2 depth)")
+    if not (0 < info.width <= MAX_SIDE and 0 < info.height <= MAX_SIDE):
+        raise EpisodeError(f"{path}: camera_info is {info.width}x{info.height}, expected a "
+                           f"depth image size of 1-{MAX_SIDE} pixels a side")
     if len(k) != 9 or not np.all(np.isfinite(k)) or k[0] <= 0 or k[4] <= 0:
         raise EpisodeError(f"{path}: camera_info K is not a valid pinhole matrix: {k}")
     return Intrinsics(fx=k[0], fy=k[4], cx=k[2], cy=k[5], width=info.width, height=info.height)

@@ -5,6 +5,10 @@ pixels (K = 60, d = depth at the hand in metres) centred on it is cut out; every
 reading no further than ``T = 0.2 m`` behind the crop's closest reading becomes 1, the rest 0;
 the binary crop is resampled to 50 x 50.
 
+K is in Kinect v2 depth pixels (focal length 365 px). On a sensor with focal length f the
+crop uses ``K * f / f_KinectV2`` so that b covers the same metric size, ``K / f_KinectV2``
+metres at 1 m, on every sensor; on Kinect v2 the factor is exactly 1 and the paper's K stands.
+
 Two choices the paper leaves open, made here:
 - ``d(p_rh)`` is the median of the valid readings in the 5 x 5 pixels around the projected
   joint, because a single pixel is often missing or a flying pixel on a real ToF sensor;
@@ -21,7 +25,7 @@ from typing import Final
 import cv2
 import numpy as np
 
-from pipeline.kinect import JOINT, Intrinsics
+from pipeline.kinect import JOINT, KINECT_V2, Intrinsics
 
 HAND: Final[int] = JOINT["HandRight"]
 
@@ -60,6 +64,11 @@ class Crop:
     v: float
     depth_m: float
     side_px: float
+
+
+def focal_scale(intr: Intrinsics) -> float:
+    """f / f_KinectV2 for the mean focal length of ``intr`` (1.0 on Kinect v2)."""
+    return (intr.fx + intr.fy) / (KINECT_V2.fx + KINECT_V2.fy)
 
 
 def hand_depth_m(depth_mm: np.ndarray, u: float, v: float, window: int) -> float:
@@ -103,7 +112,10 @@ def resample(binary: np.ndarray, size: int) -> np.ndarray:
 
 def crop_hand(depth_mm: np.ndarray, joints: np.ndarray, intr: Intrinsics,
               cfg: CropConfig = CropConfig()) -> Crop:
-    """Preprocess one frame: depth (H, W) uint16 mm and joints (25, 3) m -> :class:`Crop`."""
+    """Preprocess one frame: depth (H, W) uint16 mm and joints (25, 3) m -> :class:`Crop`.
+
+    ``intr`` is the depth camera's (any resolution); b = K * f / f_KinectV2 / d pixels.
+    """
     blank = np.zeros((cfg.size, cfg.size), dtype=np.uint8)
     nan = float("nan")
     if np.isnan(joints).all():
@@ -118,7 +130,7 @@ def crop_hand(depth_mm: np.ndarray, joints: np.ndarray, intr: Intrinsics,
     d = hand_depth_m(depth_mm, u, v, cfg.depth_window)
     if not np.isfinite(d):
         return Crop(blank, False, NO_DEPTH, float(u), float(v), nan, nan)
-    side = cfg.k / d
+    side = cfg.k * focal_scale(intr) / d
     square = cut_square(depth_mm, u, v, max(int(round(side)), 1))
     image = resample(binarize(square, cfg.threshold_m), cfg.size)
     return Crop(image, True, "", float(u), float(v), d, float(side))

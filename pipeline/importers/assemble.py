@@ -1,0 +1,264 @@
+"""Build an episode from a recording's depth, body and labels; write it with the one writer.
+
+The episode (docs/episode-format.md) stays the single contract downstream: everything an
+importer reads ends as :class:`pipeline.episode.Episode` and :func:`write_episode` (atomic:
+a refused or failed import leaves nothing behind, and an existing episode is only replaced
+with ``force``).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pipeline.episode import (
+    UNKNOWN,
+    Episode,
+    EpisodeMeta,
+    check_id,
+    write_episode,
+)
+from pipeline.importers import ImportFailure
+from pipeline.importers.bags import CAMERA_INFO, COMPRESSED, LABEL_TYPES, MARKERS, POSES, Bag
+from pipeline.importers.bodies import BodyStream, marker_arrays, pose_arrays, read_body_file
+from pipeline.importers.depth import (
+    SUPPORTED,
+    compressed_to_mm,
+    image_to_mm,
+    intrinsics_from_info,
+    scaled_intrinsics,
+)
+from pipeline.importers.labels import labels_from_csv, labels_from_messages
+from pipeline.importers.matching import frame_period_ns, match_to_frames, take
+from pipeline.importers.mkv import read_mkv_depth
+from pipeline.kinect import Intrinsics
+
+KINDS = ("hands", "calibration")
+
+
+@dataclass
+class ImportOptions:
+    """What ``python -m pipeline import`` was asked (see its --help)."""
+
+    participant: str
+    episode: str
+    kind: str = "hands"
+    depth_topic: str | None = None
+    info_topic: str | None = None
+    body_topic: str | None = None
+    body_file: Path | None = None
+    body_format: str | None = None
+    body_id: str | None = None
+    body_time_offset: str | None = None  # seconds added to body stamps, or "start"
+    labels_topic: str | None = None
+    labels_csv: Path | None = None
+    fps: float | None = None
+    depth_unit_m: float | None = None
+    calibration: Path | None = None
+    force: bool = False
+
+
+@dataclass
+class Depth:
+    """Decoded depth of a recording: stamps (T,) int64 ns and frames (T, H, W) uint16 mm."""
+
+    stamps_ns: np.ndarray
+    frames: list[np.ndarray]
+    intrinsics: Intrinsics
+    source: str
+    extra: dict[str, str] = field(default_factory=dict)
+
+
+def target_path(out: Path, opts: ImportOptions) -> Path:
+    check_id("participant", opts.participant)
+    check_id("episode", opts.episode)
+    target = Path(out) / f"{opts.participant}_{opts.episode}.mcap"
+    if target.exists() and not opts.force:
+        raise ImportFailure(f"{target}: exists; pass --force to replace it")
+    return target
+
+
+def depth_topic(bag: Bag, opts: ImportOptions) -> str:
+    """The bag's depth topic (named or found by type), or a one-line refusal."""
+    topic = bag.depth_topic(opts.depth_topic)
+    if topic is None:
+        raise ImportFailure(f"{bag.name}: no depth stream ({SUPPORTED}); {bag.listing()}")
+    return topic
+
+
+def bag_depth(bag: Bag, opts: ImportOptions) -> Depth:
+    """Depth frames and intrinsics of a bag's depth stream."""
+    topic = depth_topic(bag, opts)
+    info_topic = bag.by_type(opts.info_topic, (CAMERA_INFO,), "--info-topic", near=topic)
+    if info_topic is None:
+        raise ImportFailure(f"{bag.name}: no camera info (sensor_msgs/CameraInfo) for the "
+                            f"depth stream {topic}; {bag.listing()}")
+    info = bag.first(info_topic)
+    if info is None:
+        raise ImportFailure(f"{bag.name}: {info_topic} holds no message")
+    intr = intrinsics_from_info(info, f"{bag.name}: {info_topic}")
+    unit = opts.depth_unit_m if opts.depth_unit_m is not None else _depth_unit(bag, topic)
+    compressed = bag.topics[topic] == COMPRESSED
+    stamps, frames = [], []
+    where = f"{bag.name}: {topic}"
+    for stamp, msg in bag.messages(topic):
+        frames.append(compressed_to_mm(msg, where) if compressed
+                      else image_to_mm(msg, where, unit))
+        stamps.append(stamp)
+    if not frames:
+        raise ImportFailure(f"{where}: holds no depth frames")
+    shapes = {f.shape for f in frames}
+    if len(shapes) > 1:
+        raise ImportFailure(f"{where}: depth frames change size ({sorted(shapes)})")
+    h, w = frames[0].shape
+    intr = scaled_intrinsics(intr, w, h, where)
+    extra = {"depth_topic": topic, "info_topic": info_topic}
+    if bag.topics[topic] != COMPRESSED and frames:
+        extra["depth_unit_m"] = repr(unit)
+    return Depth(np.array(stamps, np.int64), frames, intr, bag.name, extra)
+
+
+def _depth_unit(bag: Bag, depth_topic: str) -> float:
+    """librealsense's 'Depth Units' option of the depth stream's sensor (m per unit)."""
+    sensor = depth_topic.rsplit("/", 3)[0]  # /device_0/sensor_0/Depth_0/image/data -> sensor
+    topic = next((t for t in sorted(bag.topics) if t.endswith("/option/Depth Units/value")
+                  and t.startswith(sensor.rsplit("/", 1)[0])), None)
+    if topic is None:
+        return 0.001
+    msg = bag.first(topic)
+    value = float(getattr(msg, "data", 0.001))
+    return value if np.isfinite(value) and value > 0 else 0.001
+
+
+def body_from_bag(bag: Bag, opts: ImportOptions) -> BodyStream | None:
+    topic = bag.by_type(opts.body_topic, (MARKERS, POSES), "--body-topic")
+    if topic is None:
+        return None
+    where = f"{bag.name}: {topic}"
+    if bag.topics[topic] == MARKERS:
+        return marker_arrays(bag.messages(topic), where, opts.body_id)
+    return pose_arrays(bag.messages(topic), where)
+
+
+def _sorted_frames(stamps: np.ndarray, where: str) -> np.ndarray:
+    order = np.argsort(stamps, kind="stable")
+    if (np.diff(stamps[order]) <= 0).any():
+        raise ImportFailure(f"{where}: two depth frames share a time stamp")
+    return order
+
+
+def _align(body: BodyStream, first_frame_ns: int, offset: str | None) -> BodyStream:
+    """Shift body stamps: "start" (or a source without a clock) aligns its first frame with
+    the first depth frame; a number adds that many seconds."""
+    if offset is None and body.clock:
+        return body
+    if offset is None or offset == "start":
+        shift = int(first_frame_ns - body.stamps_ns[0])
+    else:
+        try:
+            shift = int(round(float(offset) * 1e9))
+        except ValueError:
+            raise ImportFailure(f"--body-time-offset {offset!r}: expected seconds or 'start'"
+                                ) from None
+    return BodyStream(body.source, body.stamps_ns + shift, body.joints, body.hand_state,
+                      body.clock)
+
+
+def import_recording(sources: list[Path], out: Path, opts: ImportOptions) -> dict[str, Any]:
+    """Import ``sources`` (one recording) as ``out/<participant>_<episode>.mcap``."""
+    t_start = time.perf_counter()
+    if opts.kind not in KINDS:
+        raise ImportFailure(f"--kind {opts.kind!r}: expected one of {', '.join(KINDS)}")
+    target = target_path(out, opts)
+    if not sources:
+        raise ImportFailure("import: no recording given")
+    sources = [Path(s) for s in sources]
+    is_mkv = sources[0].suffix.lower() == ".mkv"
+    if is_mkv and len(sources) > 1:
+        raise ImportFailure(f"{sources[0]}: an Azure Kinect .mkv is imported on its own")
+    bag = None if is_mkv else Bag(sources)
+    try:
+        return _import(bag, sources, target, opts, t_start)
+    finally:
+        if bag is not None:
+            bag.close()
+
+
+def _import(bag: Bag | None, sources: list[Path], target: Path, opts: ImportOptions,
+            t_start: float) -> dict[str, Any]:
+    name = bag.name if bag is not None else str(sources[0])
+    if opts.kind == "hands" and bag is not None:
+        depth_topic(bag, opts)  # a missing depth stream is named before the body is read
+    body = read_body_file(opts.body_file, opts.body_format, opts.body_id) if opts.body_file \
+        else (body_from_bag(bag, opts) if bag is not None else None)
+    if body is None:
+        found = bag.listing() if bag is not None else "an Azure Kinect .mkv has no body track"
+        raise ImportFailure(f"{name}: no body stream (visualization_msgs/MarkerArray or "
+                            "geometry_msgs/PoseArray topic, or a --body file: Kinect v2 JSON, "
+                            f"NTU .skeleton, k4abt JSON); {found}")
+    depth = None
+    if opts.kind == "hands":
+        if bag is not None:
+            depth = bag_depth(bag, opts)
+        else:
+            mkv = read_mkv_depth(sources[0], opts.calibration)
+            depth = Depth(mkv.stamps_ns, mkv.depth_mm, mkv.intrinsics, name,
+                          {"depth_mode": mkv.mode})
+        order = _sorted_frames(depth.stamps_ns, name)
+        stamps = depth.stamps_ns[order]
+        frames = [depth.frames[i] for i in order]
+        body = _align(body, int(stamps[0]), opts.body_time_offset)
+        idx = match_to_frames(stamps, body.stamps_ns, f"body stream {body.source}",
+                              f"the depth frames of {name}",
+                              hint="align them with --body-time-offset (seconds or 'start')")
+        joints = take(body.joints, idx, np.nan)
+    else:
+        stamps, joints, idx = body.stamps_ns, body.joints, np.arange(len(body.stamps_ns))
+        frames = None
+    hand_states = None
+    if body.hand_state is not None and (body.hand_state != UNKNOWN).any():
+        hand_states = take(body.hand_state, idx, UNKNOWN)
+    labels = _labels(bag, opts, stamps)
+    if opts.kind == "calibration" and labels is None:
+        raise ImportFailure(f"{name}: a calibration episode needs the keypose prompts "
+                            "(--labels-topic or --labels-csv)")
+    fps = opts.fps if opts.fps else round(1e9 / frame_period_ns(stamps), 3)
+    if not np.isfinite(fps) or fps <= 0:
+        raise ImportFailure(f"--fps {fps}: expected a positive frame rate")
+    extra = {"source": ", ".join(s.name for s in sources), "body_source": Path(body.source
+                                                                              .split(":")[0]).name}
+    if depth is not None:
+        extra.update(depth.extra)
+    meta = EpisodeMeta(opts.participant, opts.episode, float(fps), opts.kind, "", None,
+                       len(stamps), extra)
+    episode = Episode(
+        meta=meta, stamps_ns=np.asarray(stamps, np.int64), joints=joints,
+        depth_mm=np.stack(frames) if frames is not None else None,
+        labels=labels if opts.kind == "hands" else None,
+        keyposes=labels if opts.kind == "calibration" else None,
+        intrinsics=depth.intrinsics if depth is not None else Intrinsics(),
+        hand_states=hand_states)
+    write_episode(target, episode)
+    tracked = ~np.isnan(joints).all(axis=(1, 2))
+    return {"target": str(target), "frames": len(stamps), "with_body": int(tracked.sum()),
+            "labelled": 0 if labels is None else int((labels != UNKNOWN).sum()),
+            "hand_states": hand_states is not None,
+            "width": episode.intrinsics.width, "height": episode.intrinsics.height,
+            "fx": episode.intrinsics.fx, "seconds": round(time.perf_counter() - t_start, 3)}
+
+
+def _labels(bag: Bag | None, opts: ImportOptions, stamps: np.ndarray) -> np.ndarray | None:
+    if opts.labels_csv is not None:
+        return labels_from_csv(opts.labels_csv, stamps, opts.kind)
+    if opts.labels_topic is not None:
+        if bag is None:
+            raise ImportFailure("--labels-topic needs a bag; give the labels of an .mkv with "
+                                "--labels-csv")
+        topic = bag.named(opts.labels_topic, LABEL_TYPES, "--labels-topic")
+        return labels_from_messages(bag.messages(topic), stamps, opts.kind,
+                                    f"{bag.name}: {topic}")
+    return None

@@ -1,0 +1,158 @@
+"""ROS 1 and ROS 2 bags through ``rosbags`` (``AnyReader``: .bag, .db3, .mcap, folders).
+
+Finds the depth, camera info, body and label topics by message type when the user names
+none, and turns the library's errors into one-line :class:`ImportFailure` messages.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+from typing import Any, Final
+
+from rosbags.highlevel import AnyReader
+from rosbags.typesys import Stores, get_typestore
+
+from pipeline.importers import ImportFailure
+from pipeline.importers.depth import IMAGE_ENCODINGS
+
+IMAGE: Final[str] = "sensor_msgs/msg/Image"
+COMPRESSED: Final[str] = "sensor_msgs/msg/CompressedImage"
+CAMERA_INFO: Final[str] = "sensor_msgs/msg/CameraInfo"
+MARKERS: Final[str] = "visualization_msgs/msg/MarkerArray"
+POSES: Final[str] = "geometry_msgs/msg/PoseArray"
+LABEL_TYPES: Final[tuple[str, ...]] = tuple(
+    f"std_msgs/msg/{t}" for t in ("UInt8", "Int8", "UInt16", "Int16", "UInt32", "Int32",
+                                  "Bool", "String"))
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(ln.strip() for ln in str(exc).splitlines() if ln.strip())
+    text = text if len(text) <= 160 else text[:157] + "..."
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+def stamp_ns(msg: Any, log_time: int) -> int:
+    """The message's header stamp in ns (its bag time when it has no header or a zero stamp)."""
+    header = getattr(msg, "header", None)
+    if header is None:
+        return int(log_time)
+    ns = int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
+    return ns if ns > 0 else int(log_time)
+
+
+class Bag:
+    """An open bag (one recording, possibly split over several files)."""
+
+    def __init__(self, paths: Sequence[Path]):
+        self.paths = [Path(p) for p in paths]
+        self.name = ", ".join(str(p) for p in self.paths)
+        for p in self.paths:
+            if not p.exists():
+                raise ImportFailure(f"{p}: no such file or folder")
+        try:
+            # the default typestore decodes ROS 2 .db3 bags that carry no message definitions
+            self.reader = AnyReader(self.paths, default_typestore=get_typestore(Stores.LATEST))
+            self.reader.open()
+        except Exception as exc:  # rosbags raises many types for unreadable files
+            raise ImportFailure(f"{self.name}: not a readable ROS bag ({_one_line(exc)})"
+                                ) from None
+        self.topics: dict[str, str] = {}
+        for c in self.reader.connections:
+            self.topics.setdefault(c.topic, c.msgtype)
+
+    def close(self) -> None:
+        self.reader.close()
+
+    def __enter__(self) -> Bag:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def listing(self) -> str:
+        """'topic (type), ...' of every topic, for error messages."""
+        if not self.topics:
+            return "the bag has no topics"
+        items = [f"{t} ({m})" for t, m in sorted(self.topics.items())]
+        more = f", and {len(items) - 30} more" if len(items) > 30 else ""
+        return "topics: " + ", ".join(items[:30]) + more
+
+    def messages(self, topic: str) -> Iterator[tuple[int, Any]]:
+        """(header stamp ns, decoded message) of ``topic`` in bag order."""
+        conns = [c for c in self.reader.connections if c.topic == topic]
+        try:
+            for conn, log_time, raw in self.reader.messages(connections=conns):
+                msg = self.reader.deserialize(raw, conn.msgtype)
+                yield stamp_ns(msg, log_time), msg
+        except ImportFailure:
+            raise
+        except Exception as exc:
+            raise ImportFailure(f"{self.name}: cannot decode {topic} ({_one_line(exc)})"
+                                ) from None
+
+    def raw_messages(self, topic: str) -> Iterator[tuple[Any, int, bytes]]:
+        """(connection, bag time ns, serialised bytes) of ``topic`` (no decoding)."""
+        conns = [c for c in self.reader.connections if c.topic == topic]
+        yield from self.reader.messages(connections=conns)
+
+    def first(self, topic: str) -> Any:
+        for _, msg in self.messages(topic):
+            return msg
+        return None
+
+    def named(self, topic: str, types: tuple[str, ...], option: str) -> str:
+        """``topic`` checked to exist with one of ``types``."""
+        if topic not in self.topics:
+            raise ImportFailure(f"{self.name}: no topic {topic!r} ({option}); {self.listing()}")
+        if self.topics[topic] not in types:
+            raise ImportFailure(f"{self.name}: {option} {topic} is a {self.topics[topic]}, "
+                                f"expected {' or '.join(types)}")
+        return topic
+
+    def depth_topic(self, requested: str | None) -> str | None:
+        """The depth stream: the named one, else the one Image/CompressedImage topic that
+        carries depth (by its first message's encoding); None when there is none."""
+        if requested:
+            return self.named(requested, (IMAGE, COMPRESSED), "--depth-topic")
+        found = []
+        for topic, msgtype in sorted(self.topics.items()):
+            if msgtype not in (IMAGE, COMPRESSED):
+                continue
+            msg = self.first(topic)
+            if msg is None:
+                continue
+            if msgtype == IMAGE and msg.encoding in IMAGE_ENCODINGS:
+                found.append(topic)
+            elif msgtype == COMPRESSED and "compressedDepth" in msg.format:
+                found.append(topic)
+        if len(found) > 1:
+            raise ImportFailure(f"{self.name}: several depth streams ({', '.join(found)}); "
+                                "choose one with --depth-topic")
+        return found[0] if found else None
+
+    def by_type(self, requested: str | None, types: tuple[str, ...], option: str,
+                near: str | None = None) -> str | None:
+        """The named topic, else the one topic of ``types`` (the one sharing the longest
+        namespace with ``near`` when there are several); None when there is none."""
+        if requested:
+            return self.named(requested, types, option)
+        found = sorted(t for t, m in self.topics.items() if m in types)
+        if len(found) > 1 and near is not None:
+            shared = {t: _shared_prefix(t, near) for t in found}
+            best = max(shared.values())
+            found = [t for t in found if shared[t] == best]
+        if len(found) > 1:
+            raise ImportFailure(f"{self.name}: several {' / '.join(types)} topics "
+                                f"({', '.join(found)}); choose one with {option}")
+        return found[0] if found else None
+
+
+def _shared_prefix(a: str, b: str) -> int:
+    """Number of leading path segments two topic names share."""
+    n = 0
+    for x, y in zip(a.strip("/").split("/"), b.strip("/").split("/"), strict=False):
+        if x != y:
+            break
+        n += 1
+    return n

@@ -1,0 +1,135 @@
+"""Depth images as ROS drivers publish them -> (H, W) uint16 millimetres, 0 = no reading.
+
+``sensor_msgs/Image``: ``16UC1`` (mm, REP 118), ``32FC1`` (m, NaN/inf/<= 0 = no reading),
+``mono16`` (raw units times a depth unit: librealsense bags, 1 mm by default), either byte
+order (``is_bigendian``), rows padded to ``step``. ``sensor_msgs/CompressedImage`` in the
+``compressedDepth`` format of image_transport: a 12-byte ConfigHeader (int32 format,
+float32 depthParam[2]) and a PNG; the PNG holds millimetres for ``16UC1`` and quantised
+inverse depth for ``32FC1`` (``d = depthParam[0] / (v - depthParam[1])``, 0 = no reading).
+Readings beyond 65.535 m do not fit the episode's millimetres and count as no reading.
+"""
+
+from __future__ import annotations
+
+import struct
+from typing import Any, Final
+
+import cv2
+import numpy as np
+
+from pipeline.importers import ImportFailure
+from pipeline.kinect import Intrinsics
+
+IMAGE_ENCODINGS: Final[tuple[str, ...]] = ("16UC1", "32FC1", "mono16")
+COMPRESSED_FORMATS: Final[tuple[str, ...]] = ("16UC1; compressedDepth [png]",
+                                              "32FC1; compressedDepth [png]")
+SUPPORTED: Final[str] = ("sensor_msgs/Image 16UC1 (mm), 32FC1 (m), mono16 (depth units); "
+                         "sensor_msgs/CompressedImage '16UC1; compressedDepth png' or "
+                         "'32FC1; compressedDepth png'")
+_CONFIG_HEADER = struct.Struct("<iff")  # compressed_depth_image_transport::ConfigHeader
+
+
+def metres_to_mm(metres: np.ndarray) -> np.ndarray:
+    """(H, W) float metres -> uint16 mm; NaN, inf, <= 0 and > 65.535 m become 0."""
+    mm = np.rint(np.asarray(metres, dtype=np.float64) * 1000.0)
+    ok = np.isfinite(mm) & (mm > 0) & (mm <= 65535)
+    return np.where(ok, mm, 0).astype(np.uint16)
+
+
+def image_to_mm(msg: Any, where: str, depth_unit_m: float = 0.001) -> np.ndarray:
+    """A decoded ``sensor_msgs/Image`` -> (height, width) uint16 mm.
+
+    depth_unit_m: metres per raw unit of a ``mono16`` image (librealsense's Depth Units).
+    """
+    enc = str(msg.encoding)
+    if enc not in IMAGE_ENCODINGS:
+        raise ImportFailure(f"{where}: depth encoding {enc!r} is not supported (supported: "
+                            f"{SUPPORTED})")
+    h, w, step = int(msg.height), int(msg.width), int(msg.step)
+    itemsize = 4 if enc == "32FC1" else 2
+    data = np.asarray(msg.data, dtype=np.uint8)
+    if h <= 0 or w <= 0 or step < w * itemsize or step % itemsize or data.size != step * h:
+        raise ImportFailure(f"{where}: {enc} image {w}x{h} with step {step} does not match its "
+                            f"{data.size} data bytes")
+    order = ">" if msg.is_bigendian else "<"
+    kind = "f4" if enc == "32FC1" else "u2"
+    arr = data.view(f"{order}{kind}").reshape(h, step // itemsize)[:, :w]
+    if enc == "32FC1":
+        return metres_to_mm(arr)
+    if enc == "16UC1" or abs(depth_unit_m - 0.001) < 1e-12:
+        return np.ascontiguousarray(arr, dtype="<u2")
+    return metres_to_mm(arr * depth_unit_m)
+
+
+def compressed_to_mm(msg: Any, where: str) -> np.ndarray:
+    """A ``sensor_msgs/CompressedImage`` in compressedDepth format -> (H, W) uint16 mm."""
+    fmt = str(msg.format)
+    base = fmt.split(";")[0].strip()
+    codec = fmt.split("compressedDepth")[-1].strip() if "compressedDepth" in fmt else None
+    if codec is None or base not in ("16UC1", "32FC1") or codec not in ("", "png"):
+        raise ImportFailure(f"{where}: compressed depth format {fmt!r} is not supported "
+                            f"(supported: {SUPPORTED})")
+    data = np.asarray(msg.data, dtype=np.uint8)
+    if data.size <= _CONFIG_HEADER.size:
+        raise ImportFailure(f"{where}: compressedDepth message of {data.size} bytes is too short "
+                            "for its 12-byte header and PNG")
+    _, quant_a, quant_b = _CONFIG_HEADER.unpack(data[:_CONFIG_HEADER.size].tobytes())
+    png = cv2.imdecode(data[_CONFIG_HEADER.size:], cv2.IMREAD_UNCHANGED)
+    if png is None or png.dtype != np.uint16 or png.ndim != 2:
+        raise ImportFailure(f"{where}: compressedDepth payload is not a 16-bit one-channel PNG")
+    if base == "16UC1":
+        return png
+    inv = png.astype(np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        metres = np.where(png > 0, quant_a / (inv - quant_b), np.nan)
+    return metres_to_mm(metres)
+
+
+def encode_compressed_depth(depth: np.ndarray, base: str = "16UC1", depth_max_m: float = 10.0,
+                            quantization: float = 100.0) -> bytes:
+    """The compressedDepth payload image_transport writes (for round-trip tests and tools).
+
+    depth: (H, W) uint16 mm for ``16UC1`` or float32 metres (NaN = none) for ``32FC1``.
+    """
+    if base == "16UC1":
+        header = _CONFIG_HEADER.pack(0, 0.0, 0.0)
+        img = np.where(depth > depth_max_m * 1000.0, 0, depth).astype(np.uint16)
+    else:
+        quant_a = quantization * (quantization + 1.0)
+        quant_b = 1.0 - quant_a / depth_max_m
+        header = _CONFIG_HEADER.pack(0, quant_a, quant_b)
+        d = np.asarray(depth, dtype=np.float32)
+        ok = np.isfinite(d) & (d > 0) & (d < depth_max_m)
+        inv = np.zeros(d.shape, dtype=np.float32)
+        inv[ok] = quant_a / d[ok] + quant_b
+        img = inv.astype(np.uint16)
+    ok, png = cv2.imencode(".png", img)
+    if not ok:
+        raise RuntimeError("cv2.imencode failed")
+    return header + png.tobytes()
+
+
+def intrinsics_from_info(msg: Any, where: str) -> Intrinsics:
+    """``sensor_msgs/CameraInfo`` (ROS 1 ``K`` or ROS 2 ``k``) -> pinhole :class:`Intrinsics`."""
+    k = getattr(msg, "k", None)
+    if k is None:
+        k = getattr(msg, "K", None)
+    k = [float(v) for v in (k if k is not None else [])]
+    w, h = int(msg.width), int(msg.height)
+    if len(k) != 9 or not np.all(np.isfinite(k)) or k[0] <= 0 or k[4] <= 0 or w <= 0 or h <= 0:
+        raise ImportFailure(f"{where}: camera info is not a valid pinhole camera "
+                            f"({w}x{h}, K={k})")
+    return Intrinsics(fx=k[0], fy=k[4], cx=k[2], cy=k[5], width=w, height=h)
+
+
+def scaled_intrinsics(intr: Intrinsics, width: int, height: int, where: str) -> Intrinsics:
+    """``intr`` for an image of ``width`` x ``height`` (binning or a half-size stream)."""
+    if (width, height) == (intr.width, intr.height):
+        return intr
+    sx, sy = width / intr.width, height / intr.height
+    if abs(sx - sy) > 1e-6:
+        raise ImportFailure(f"{where}: depth images are {width}x{height} but the camera info is "
+                            f"{intr.width}x{intr.height}; name the depth stream's own camera "
+                            "info with --info-topic")
+    return Intrinsics(fx=intr.fx * sx, fy=intr.fy * sy, cx=(intr.cx + 0.5) * sx - 0.5,
+                      cy=(intr.cy + 0.5) * sy - 0.5, width=width, height=height)
