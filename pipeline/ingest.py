@@ -21,6 +21,9 @@ from pipeline.profiles import profile_section
 
 INDEX_COLUMNS = ("row", "participant", "episode", "frame", "time", "stamp_ns", "label", "valid",
                  "reason", "u", "v", "hand_depth_m", "side_px", "hand_fraction")
+#: the body tracker's own right-hand state (Kinect SDK HandState code, -1 none); the index
+#: has this column only when an episode records it (episode topic /body/hand_state)
+SDK_HAND_STATE = "sdk_hand_state"
 
 
 @dataclass
@@ -37,7 +40,7 @@ def ingest_episode(path: str | Path, cfg: CropConfig = CropConfig(),
     """Decode one episode and crop every frame; invalid frames stay, with their reason."""
     reader = open_episode(path, salvage=salvage, kind="hands")
     intr = reader.intrinsics
-    images, rows = [], []
+    images, rows, states = [], [], []
     t0 = None
     for i, frame in enumerate(reader.frames()):
         crop = crop_hand(frame.depth_mm, frame.joints, intr, cfg)
@@ -47,9 +50,11 @@ def ingest_episode(path: str | Path, cfg: CropConfig = CropConfig(),
                      (frame.stamp_ns - t0) / 1e9, frame.stamp_ns, frame.label, crop.valid,
                      crop.reason, crop.u, crop.v, crop.depth_m, crop.side_px,
                      float(crop.image.mean())))
+        states.append(frame.hand_state)
     if not images:
         raise UserError(f"{path}: holds no depth frames")
     table = pd.DataFrame(rows, columns=INDEX_COLUMNS[1:])
+    table[SDK_HAND_STATE] = np.array(states, dtype=np.int8)
     report = {"file": str(path), "participant": reader.meta.participant,
               "episode": reader.meta.episode, "frames": len(images),
               "valid": int(table["valid"].sum()),
@@ -84,6 +89,8 @@ def ingest(paths: list[Path], out: Path, cfg: CropConfig = CropConfig(), salvage
     index = pd.concat([p.table for p in parts], ignore_index=True)
     index.insert(0, "row", np.arange(len(index), dtype=np.int64))
     index["label"] = index["label"].astype(np.int8)
+    if (index[SDK_HAND_STATE] < 0).all():  # no body tracker state: the index stays as before
+        index = index.drop(columns=SDK_HAND_STATE)
     digest = hashlib.sha256(frames.tobytes())
     digest.update(pd.util.hash_pandas_object(index, index=False).to_numpy().tobytes())
     summary = {"config": cfg.to_dict(), "episodes": [p.report for p in parts],

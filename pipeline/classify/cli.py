@@ -88,6 +88,8 @@ def run(args: argparse.Namespace) -> int:
     for p, entry in summary["protocols"].items():
         parts = [f"{f} {entry[f]['accuracy']:.2f}%" for f in families if entry.get(f)]
         parts.append(f"baseline {entry['baseline']['accuracy']:.2f}%")
+        if entry.get("sdk_hand_state"):
+            parts.append(f"Kinect SDK hand state {entry['sdk_hand_state']['accuracy']:.2f}%")
         print(f"{p}: " + ", ".join(parts))
     print(f"tables in {args.tables}, models in {args.models}")
     return 0

@@ -21,6 +21,7 @@ from pipeline.classify.train import WindowSet
 from pipeline.errors import UserError
 
 COLUMNS = ("row", "participant", "episode", "frame", "time", "label", "valid", "hand_fraction")
+OPTIONAL_COLUMNS = ("sdk_hand_state",)  # kept when the ingest wrote them
 
 
 def dataset_hash(frames: np.ndarray, index: pd.DataFrame) -> str:
@@ -66,7 +67,8 @@ def load_hands(directory: str | Path) -> HandsData:
         except (json.JSONDecodeError, UnicodeDecodeError):
             raise UserError(f"{summary}: not valid JSON; re-run ingest") from None
     return HandsData(np.array(frames, dtype=np.uint8),  # in memory: workers get a copy
-                     index[list(COLUMNS)].reset_index(drop=True), h, crop)
+                     index[list(COLUMNS) + [c for c in OPTIONAL_COLUMNS if c in index.columns]
+                           ].reset_index(drop=True), h, crop)
 
 
 def window_rows(ends: np.ndarray, n: int) -> np.ndarray:

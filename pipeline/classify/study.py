@@ -20,6 +20,7 @@ from pipeline.classify.grid import Cell, ClassifierProfile, grid_cells, with_n
 from pipeline.classify.modelfile import read_meta, save_model
 from pipeline.classify.models import ModelConfig, build_model, paper_columns
 from pipeline.classify.records import RecordStore, code_hash, state_to_torch
+from pipeline.classify.sdk_state import sdk_state_scores
 from pipeline.classify.search import run_specs
 from pipeline.classify.tables import aggregate, rank, seqlen_table, top_table, write_table
 from pipeline.errors import UserError
@@ -132,6 +133,9 @@ def summarize(prof: ClassifierProfile, data: HandsData, code: str,
                         "accuracy": float(row[f"accuracy{sfx}"]),
                         "loss": float(row[f"loss{sfx}"])}
         entry["baseline"] = baseline_scores(data, p, prof.test_n)
+        sdk = sdk_state_scores(data, p, prof.test_n)
+        if sdk is not None:  # recordings whose body tracker reports the hand state
+            entry["sdk_hand_state"] = sdk
         if entry.get("cnn") and entry.get("lrcn"):
             entry["lrcn_beats_cnn"] = entry["lrcn"]["accuracy"] > entry["cnn"]["accuracy"]
         per_protocol[p] = entry
