@@ -52,3 +52,8 @@ bench/results/ingest.json: bench/ingest.py $(INGEST_SRC) $(SYNTH_EPISODES)/manif
 .PHONY: synth ingest rerun crops-notebook
 ALL_TARGETS += $(HANDS)/index.parquet $(EPISODE_RRD) $(NB_OUT)/hand_crops.html
 BENCH_TARGETS += bench/results/ingest.json
+
+bench/results/import.json: bench/import.py tests/_fixtures_import.py \
+	$(call py_sources,pipeline/importers) pipeline/episode.py pipeline/synth/episodes.py
+	$(PY) bench/import.py --out $@
+BENCH_TARGETS += bench/results/import.json

@@ -9,6 +9,7 @@ with ``force``).
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -32,6 +33,7 @@ from pipeline.importers.depth import (
     intrinsics_from_info,
     scaled_intrinsics,
 )
+from pipeline.importers.frames import LazyDepth
 from pipeline.importers.labels import labels_from_csv, labels_from_messages
 from pipeline.importers.matching import frame_period_ns, match_to_frames, take
 from pipeline.importers.mkv import read_mkv_depth
@@ -67,7 +69,7 @@ class Depth:
     """Decoded depth of a recording: stamps (T,) int64 ns and frames (T, H, W) uint16 mm."""
 
     stamps_ns: np.ndarray
-    frames: list[np.ndarray]
+    frames: Sequence[np.ndarray]  # a list, or LazyDepth read in time order by the writer
     intrinsics: Intrinsics
     source: str
     extra: dict[str, str] = field(default_factory=dict)
@@ -103,18 +105,17 @@ def bag_depth(bag: Bag, opts: ImportOptions) -> Depth:
     intr = intrinsics_from_info(info, f"{bag.name}: {info_topic}")
     unit = opts.depth_unit_m if opts.depth_unit_m is not None else _depth_unit(bag, topic)
     compressed = bag.topics[topic] == COMPRESSED
-    stamps, frames = [], []
     where = f"{bag.name}: {topic}"
-    for stamp, msg in bag.messages(topic):
-        frames.append(compressed_to_mm(msg, where) if compressed
-                      else image_to_mm(msg, where, unit))
-        stamps.append(stamp)
-    if not frames:
+    pairs = sorted(bag.messages(topic), key=lambda p: p[0])  # decoded: headers, data views
+    if not pairs:
         raise ImportFailure(f"{where}: holds no depth frames")
-    shapes = {f.shape for f in frames}
-    if len(shapes) > 1:
-        raise ImportFailure(f"{where}: depth frames change size ({sorted(shapes)})")
-    h, w = frames[0].shape
+
+    def decode(msg: Any) -> np.ndarray:
+        return compressed_to_mm(msg, where) if compressed else image_to_mm(msg, where, unit)
+
+    stamps = [s for s, _ in pairs]
+    frames = LazyDepth([m for _, m in pairs], decode, where)
+    h, w = frames.shape[1:]
     intr = scaled_intrinsics(intr, w, h, where)
     extra = {"depth_topic": topic, "info_topic": info_topic}
     if bag.topics[topic] != COMPRESSED and frames:
@@ -210,7 +211,8 @@ def _import(bag: Bag | None, sources: list[Path], target: Path, opts: ImportOpti
                           {"depth_mode": mkv.mode})
         order = _sorted_frames(depth.stamps_ns, name)
         stamps = depth.stamps_ns[order]
-        frames = [depth.frames[i] for i in order]
+        frames = depth.frames if isinstance(depth.frames, LazyDepth) \
+            else np.stack([depth.frames[i] for i in order])
         body = _align(body, int(stamps[0]), opts.body_time_offset)
         idx = match_to_frames(stamps, body.stamps_ns, f"body stream {body.source}",
                               f"the depth frames of {name}",
@@ -237,12 +239,16 @@ def _import(bag: Bag | None, sources: list[Path], target: Path, opts: ImportOpti
                        len(stamps), extra)
     episode = Episode(
         meta=meta, stamps_ns=np.asarray(stamps, np.int64), joints=joints,
-        depth_mm=np.stack(frames) if frames is not None else None,
+        depth_mm=frames,
         labels=labels if opts.kind == "hands" else None,
         keyposes=labels if opts.kind == "calibration" else None,
         intrinsics=depth.intrinsics if depth is not None else Intrinsics(),
         hand_states=hand_states)
-    write_episode(target, episode)
+    try:
+        write_episode(target, episode)
+    finally:
+        if isinstance(frames, LazyDepth):
+            frames.close()
     tracked = ~np.isnan(joints).all(axis=(1, 2))
     return {"target": str(target), "frames": len(stamps), "with_body": int(tracked.sum()),
             "labelled": 0 if labels is None else int((labels != UNKNOWN).sum()),

@@ -1,0 +1,64 @@
+"""Depth frames decoded on demand, a few frames ahead of the episode writer.
+
+The importer keeps the bag's messages (raw or PNG bytes, as recorded) and decodes each
+depth image only when the writer asks for it, in a worker thread that runs ahead: PNG
+decoding (OpenCV) and the writer's zstd compression both release the GIL, so the two
+overlap instead of adding up, and a long recording is never held decoded in memory.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
+from typing import Any
+
+import numpy as np
+
+from pipeline.importers import ImportFailure
+
+
+class LazyDepth:
+    """A read-once sequence of (H, W) uint16 mm frames: ``frames[t]`` in increasing t.
+
+    items: the recorded messages in frame order; decode(item) -> (H, W) uint16 mm.
+    The first frame is decoded up front to learn the size (``shape``: (T, H, W)); a frame
+    of another size raises :class:`ImportFailure` when it is reached.
+    """
+
+    def __init__(self, items: Sequence[Any], decode: Callable[[Any], np.ndarray], where: str,
+                 ahead: int = 6):
+        if not items:
+            raise ImportFailure(f"{where}: holds no depth frames")
+        self.items, self.decode, self.where, self.ahead = list(items), decode, where, ahead
+        first = decode(self.items[0])
+        self.shape = (len(self.items), *first.shape)
+        self._done: dict[int, np.ndarray] = {0: first}
+        self._pool: ThreadPoolExecutor | None = None
+        self._futures: dict[int, Future[np.ndarray]] = {}
+
+    def __len__(self) -> int:
+        return len(self.items)
+
+    def __getitem__(self, t: int) -> np.ndarray:
+        if t in self._done:
+            frame = self._done.pop(t)
+        else:
+            if self._pool is None:
+                self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="depth")
+            for k in range(t, min(t + self.ahead + 1, len(self.items))):
+                if k not in self._futures:
+                    self._futures[k] = self._pool.submit(self.decode, self.items[k])
+            frame = self._futures.pop(t).result()
+        if frame.shape != self.shape[1:]:
+            raise ImportFailure(f"{self.where}: depth frame {t} is {frame.shape[1]}x"
+                                f"{frame.shape[0]}, the first is {self.shape[2]}x"
+                                f"{self.shape[1]}")
+        self.items[t] = None  # decoded once: let the recorded bytes go
+        return frame
+
+    def close(self) -> None:
+        if self._pool is not None:
+            for f in self._futures.values():
+                f.cancel()
+            self._pool.shutdown(wait=True)
+            self._pool = None
