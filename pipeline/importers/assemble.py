@@ -154,17 +154,23 @@ def _sorted_frames(stamps: np.ndarray, where: str) -> np.ndarray:
 
 def _align(body: BodyStream, first_frame_ns: int, offset: str | None) -> BodyStream:
     """Shift body stamps: "start" (or a source without a clock) aligns its first frame with
-    the first depth frame; a number adds that many seconds."""
+    the first depth frame; a number adds that many seconds (after that alignment for a
+    source without a clock)."""
     if offset is None and body.clock:
         return body
+    start = int(first_frame_ns - body.stamps_ns[0])
     if offset is None or offset == "start":
-        shift = int(first_frame_ns - body.stamps_ns[0])
+        shift = start
     else:
         try:
-            shift = int(round(float(offset) * 1e9))
+            seconds = float(offset)
         except ValueError:
             raise ImportFailure(f"--body-time-offset {offset!r}: expected seconds or 'start'"
                                 ) from None
+        if not np.isfinite(seconds):
+            raise ImportFailure(f"--body-time-offset {offset!r}: expected finite seconds")
+        # a source without a clock counts from the first depth frame, then the offset
+        shift = int(round(seconds * 1e9)) + (0 if body.clock else start)
     return BodyStream(body.source, body.stamps_ns + shift, body.joints, body.hand_state,
                       body.clock)
 
