@@ -193,3 +193,38 @@ def test_path_tricks_in_ids_refused(tmp_path, capsys):
     code, _, err = run_import(capsys, XTION[0], "--body", KINECTRON, "--out", out,
                               "--participant", "../etc", "--episode", "e1")
     assert_refused(code, err, out, "participant")
+
+
+ALL_FILES = sorted(p for p in REAL.rglob("*") if p.is_file())
+
+
+@pytest.mark.parametrize("path", ALL_FILES, ids=lambda p: f"{p.parent.name}/{p.name}"[:60])
+def test_every_real_file_alone_is_refused_in_one_line(path, tmp_path, capsys):
+    """None of the real files holds depth and a body together: each alone is refused."""
+    out = tmp_path / "out"
+    code, _, err = run_import(capsys, path, "--out", out, "--participant", "p1", "--episode",
+                              "e1")
+    assert_refused(code, err, out)
+
+
+@pytest.mark.parametrize("damage", ["empty", "truncated", "garbage"])
+def test_damaged_recordings_refused_and_existing_episode_kept(damage, tmp_path, capsys):
+    src = tmp_path / f"{damage}.bag"
+    data = XTION[0].read_bytes()
+    src.write_bytes({"empty": b"", "truncated": data[:600_000],
+                     "garbage": b"#ROSBAG V2.0\n" + bytes(5000)}[damage])
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "p1_e1.mcap").write_bytes(b"previous episode")
+    code, _, err = run_import(capsys, src, "--body", KINECTRON, "--out", out, "--participant",
+                              "p1", "--episode", "e1", "--force")
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert sorted(p.name for p in out.iterdir()) == ["p1_e1.mcap"]
+    assert (out / "p1_e1.mcap").read_bytes() == b"previous episode"
+
+
+def test_body_file_given_as_the_recording(tmp_path, capsys):
+    out = tmp_path / "out"
+    code, _, err = run_import(capsys, KINECTRON, "--out", out, "--participant", "p1",
+                              "--episode", "e1")
+    assert_refused(code, err, out, "--body")

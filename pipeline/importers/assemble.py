@@ -184,6 +184,10 @@ def import_recording(sources: list[Path], out: Path, opts: ImportOptions) -> dic
     if not sources:
         raise ImportFailure("import: no recording given")
     sources = [Path(s) for s in sources]
+    for s in sources:
+        if s.suffix.lower() in (".json", ".skeleton"):
+            raise ImportFailure(f"{s}: is a body file, not a depth recording; give it with "
+                                "--body beside the recording")
     is_mkv = sources[0].suffix.lower() == ".mkv"
     if is_mkv and len(sources) > 1:
         raise ImportFailure(f"{sources[0]}: an Azure Kinect .mkv is imported on its own")
