@@ -40,7 +40,7 @@ NO_DEPTH: Final[str] = "no depth at the hand"
 class CropConfig:
     """Hand-crop parameters (paper §5.1)."""
 
-    k: float = 60.0  # proportionality constant of b = K / d, pixel * metre
+    k: float = 60.0  # b = K / d, Kinect v2 pixel * metre (scaled by f / f_KinectV2 elsewhere)
     threshold_m: float = 0.2  # T: depth band kept behind the closest point, metres
     size: int = 50  # output side, pixels
     depth_window: int = 5  # side of the window whose median gives d(p_rh), pixels
