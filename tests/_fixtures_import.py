@@ -134,13 +134,16 @@ def write_azure_ros(path: Path, ep: Episode) -> Path:
         w.write("/depth/image_raw", ns, image(ROS2, ns, "depth_camera_link", ep.depth_mm[t],
                                               "16UC1"))
         markers = []
-        for j, p in enumerate(to_k4abt(ep.joints[t])):
-            if np.isnan(p).any():
-                continue
-            markers.append(build(ROS2, "visualization_msgs/msg/Marker", {
-                "header": header(ROS2, bns, "depth_camera_link"), "id": 100 + j, "type": 2,
-                "pose": {"position": {"x": p[0], "y": p[1], "z": p[2]},
-                         "orientation": {"w": 1.0}}}))
+        # body 1 is the participant; body 2 a passer-by tracked for the first two frames
+        bodies = [(1, ep.joints[t])] + ([(2, ep.joints[t] + [0.6, 0, 0.3])] if t < 2 else [])
+        for body, joints in bodies:
+            for j, p in enumerate(to_k4abt(joints)):
+                if np.isnan(p).any():
+                    continue
+                markers.append(build(ROS2, "visualization_msgs/msg/Marker", {
+                    "header": header(ROS2, bns, "depth_camera_link"), "id": body * 100 + j,
+                    "type": 2, "pose": {"position": {"x": p[0], "y": p[1], "z": p[2]},
+                                        "orientation": {"w": 1.0}}}))
         w.write("/body_tracking_data", bns, build(ROS2, "visualization_msgs/msg/MarkerArray",
                                                   {"markers": markers}))
     w.close()

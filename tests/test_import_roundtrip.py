@@ -64,6 +64,12 @@ def test_azure_kinect_ros_driver_markers(tmp_path):
     np.testing.assert_allclose(got.joints, ep.joints, atol=1e-12, equal_nan=True)
     ref = write_episode(tmp_path / "ref" / "p1_e1.mcap", ep)
     assert_same_crops(s["target"], ref)
+    # the passer-by (body 2, first two frames) on request
+    other = read_episode(import_recording([bag], tmp_path / "out", ImportOptions(
+        "p1", "e2", body_id="2"))["target"])
+    np.testing.assert_allclose(other.joints[:2], ep.joints[:2] + [0.6, 0, 0.3], atol=1e-12,
+                               equal_nan=True)
+    assert np.isnan(other.joints[2:]).all()
 
 
 def test_kinect2_bridge_sd_with_kinect_sdk_body(tmp_path):
