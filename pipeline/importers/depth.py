@@ -56,7 +56,7 @@ def image_to_mm(msg: Any, where: str, depth_unit_m: float = 0.001) -> np.ndarray
     arr = data.view(f"{order}{kind}").reshape(h, step // itemsize)[:, :w]
     if enc == "32FC1":
         return metres_to_mm(arr)
-    if enc == "16UC1" or abs(depth_unit_m - 0.001) < 1e-12:
+    if enc == "16UC1" or abs(depth_unit_m - 0.001) < 1e-9:  # float32 0.001 included
         return np.ascontiguousarray(arr, dtype="<u2")
     return metres_to_mm(arr * depth_unit_m)
 
