@@ -161,3 +161,25 @@ def test_negative_smoothing_and_unfitted():
         ThinPlateSpline(smoothing=-1).fit(X_AUTHOR, Y_ROBOT)
     with pytest.raises(MappingError, match="not fitted"):
         ThinPlateSpline().predict(X_AUTHOR)
+    with pytest.raises(MappingError, match="not fitted"):
+        ThinPlateSpline().predict_one(X_AUTHOR[0])
+
+
+@pytest.mark.parametrize("bad", [0.3, [0.3], [[0.1, 0.2, 0.3]], [0.1, 0.2], np.zeros(4)])
+def test_predict_one_refuses_anything_but_one_point(bad):
+    tps = ThinPlateSpline().fit(X_AUTHOR, Y_ROBOT)
+    with pytest.raises(MappingError, match=r"shape \(3,\)"):
+        tps.predict_one(bad)
+
+
+def test_predict_is_reentrant_across_threads():
+    from concurrent.futures import ThreadPoolExecutor
+
+    tps = ThinPlateSpline().fit(X_AUTHOR, Y_ROBOT)
+    rng = np.random.default_rng(11)
+    blocks = [queries(X_AUTHOR, 3000) + rng.normal(0, 0.01, 3) for _ in range(8)]
+    alone = [tps.predict(b) for b in blocks]
+    with ThreadPoolExecutor(4) as pool:
+        together = list(pool.map(tps.predict, blocks))
+    for a, b in zip(alone, together, strict=True):
+        np.testing.assert_array_equal(a, b)

@@ -135,3 +135,34 @@ def test_rerun_log_holds_the_run(tmp_path):
             "/latency/e2e_ms"} <= paths
     rows = sum(c.num_rows for c in chunks if c.entity_path == "/gripper" and not c.is_static)
     assert rows == len(frames)
+
+
+_WRITE_BAG = """
+import sys
+from _fixtures_teleop import ListSource, episode
+from test_teleop_output import new_loop
+from pipeline.teleop.loop import run_loop
+from pipeline.teleop.output import TeleopBagWriter
+frames = list(episode().frames())[:60]
+with TeleopBagWriter(sys.argv[1], meta={"source": "list"}) as bag:
+    result = run_loop(ListSource(frames), new_loop(), [bag])
+    bag.finish({"n_frames": str(result.n_frames)})
+"""
+
+
+def test_the_same_run_writes_the_same_bytes_whatever_the_hash_seed(tmp_path):
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    here = Path(__file__).resolve().parent
+    outs = []
+    for seed in ("1", "2"):  # set and dict order of str keys differ between these seeds
+        out = tmp_path / f"run{seed}.mcap"
+        env = {**os.environ, "PYTHONHASHSEED": seed,
+               "PYTHONPATH": os.pathsep.join([str(here), str(here.parent)])}
+        subprocess.run([sys.executable, "-c", _WRITE_BAG, str(out)], check=True, env=env,
+                       cwd=here.parent)
+        outs.append(out.read_bytes())
+    assert len(outs[0]) > 1000 and outs[0] == outs[1]

@@ -52,7 +52,9 @@ def dask_client(scheduler: str = LOCAL, workers: int | None = None,
         env = {f"distributed.nanny.pre-spawn-environ.{k}": v for k, v in WORKER_ENV.items()}
         with dask.config.set(env), LocalCluster(
                 n_workers=n, threads_per_worker=1, processes=True,
-                dashboard_address=":0",  # any free port: concurrent searches share a host
+                # any free port on this host only (concurrent searches share a host): the
+                # dashboard runs code-bearing views, so it is not offered to the network
+                dashboard_address=os.environ.get("TPS_DASHBOARD_ADDRESS", "127.0.0.1:0"),
                 silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
             yield client
         return

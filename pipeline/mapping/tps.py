@@ -70,6 +70,10 @@ class _Evaluator:
     r^2 = [p, |p|^2, 1] @ [[-2 X^T], [1], [|x|^2]] is one small matrix product per block of
     ``_CHUNK`` rows (sized to stay in cache); the few entries close to a node, where that
     expansion loses digits to cancellation, are recomputed by direct differences.
+
+    The evaluator holds only read-only node data; the block buffers belong to a
+    :class:`_Scratch` that each evaluation allocates for itself, so concurrent calls (threads
+    sharing one fitted map) never write into each other's buffers.
     """
 
     def __init__(self, X: np.ndarray) -> None:
@@ -77,15 +81,15 @@ class _Evaluator:
         self.X = X
         self.B = np.vstack([-2.0 * X.T, np.ones((1, m)), (X * X).sum(1)[None]])  # (5, m)
         self.thr = 1e-6 * max(float(np.ptp(X, axis=0).max()) ** 2, 1e-30)
-        self.A = np.empty((_CHUNK, 5))
-        self.A[:, 4] = 1.0
-        self.R = np.empty((_CHUNK, m))
-        self.T = np.empty((_CHUNK, m))
 
-    def r2(self, q: np.ndarray) -> np.ndarray:
-        """Squared distances (k, m) of the block q (k <= _CHUNK, 3), in an internal buffer."""
+    def scratch(self, n: int) -> _Scratch:
+        """Buffers for blocks of up to min(n, _CHUNK) query rows."""
+        return _Scratch(min(max(n, 1), _CHUNK), len(self.X))
+
+    def r2(self, q: np.ndarray, ws: _Scratch) -> np.ndarray:
+        """Squared distances (k, m) of the block q (k <= ws rows, 3), in ``ws``'s buffer."""
         k = len(q)
-        a, r2 = self.A[:k], self.R[:k]
+        a, r2 = ws.A[:k], ws.R[:k]
         a[:, :3] = q
         np.einsum("ij,ij->i", q, q, out=a[:, 3])
         np.dot(a, self.B, out=r2)
@@ -95,19 +99,31 @@ class _Evaluator:
             r2[i, j] = ((q[i] - self.X[j]) ** 2).sum(1)
         return r2
 
-    def phi(self, kernel: str, q: np.ndarray) -> np.ndarray:
-        """phi (k, m) of the block q, in an internal buffer."""
-        r2 = self.r2(q)
+    def phi(self, kernel: str, q: np.ndarray, ws: _Scratch) -> np.ndarray:
+        """phi (k, m) of the block q, in ``ws``'s buffer."""
+        r2 = self.r2(q, ws)
         if kernel == "r":
             np.sqrt(r2, out=r2)
             np.negative(r2, out=r2)
         else:
-            t = self.T[: len(q)]
+            t = ws.T[: len(q)]
             np.add(r2, _TINY, out=t)
             np.log(t, out=t)
             np.multiply(r2, t, out=r2)
             np.multiply(r2, 0.5, out=r2)
         return r2
+
+
+class _Scratch:
+    """Per-call block buffers of :class:`_Evaluator` (rows x 5 and rows x m, float64)."""
+
+    __slots__ = ("A", "R", "T")
+
+    def __init__(self, rows: int, m: int) -> None:
+        self.A = np.empty((rows, 5))
+        self.A[:, 4] = 1.0
+        self.R = np.empty((rows, m))
+        self.T = np.empty((rows, m))
 
 
 class ThinPlateSpline:
@@ -207,14 +223,19 @@ class ThinPlateSpline:
         return as_points(arr[None] if single else arr, "query points"), single
 
     def predict(self, P: Any) -> np.ndarray:
-        """Mapped points (n, 3) of P (n, 3); a single (3,) point gives (3,)."""
+        """Mapped points (n, 3) of P (n, 3); a single (3,) point gives (3,).
+
+        Re-entrant: the result is a new array and the block buffers are the call's own, so
+        threads may share one fitted map (unlike :meth:`predict_one`).
+        """
         Q, single = self._blocks(P)
         out = np.empty((len(Q), 3))
         ev = self._evaluator()
+        ws = ev.scratch(len(Q))
         for s in range(0, len(Q), _CHUNK):
             q = Q[s:s + _CHUNK]
             o = out[s:s + _CHUNK]
-            np.dot(ev.phi(self.kernel, q), self.coef_, out=o)
+            np.dot(ev.phi(self.kernel, q, ws), self.coef_, out=o)
             o += q @ self.affine_[1:]
             o += self.affine_[0]
         return out[0] if single else out
@@ -230,8 +251,10 @@ class ThinPlateSpline:
         Q, single = self._blocks(P)
         out = np.empty((len(Q), 3))
         ev = self._evaluator()
+        ws = ev.scratch(len(Q))
         for s in range(0, len(Q), _CHUNK):
-            np.dot(ev.phi(self.kernel, Q[s:s + _CHUNK]), self.coef_, out=out[s:s + _CHUNK])
+            np.dot(ev.phi(self.kernel, Q[s:s + _CHUNK], ws), self.coef_,
+                   out=out[s:s + _CHUNK])
         return out[0] if single else out
 
     def jacobian(self, P: Any) -> np.ndarray:
@@ -243,9 +266,10 @@ class ThinPlateSpline:
         Q, single = self._blocks(P)
         out = np.empty((len(Q), 3, 3))
         ev = self._evaluator()
+        ws = ev.scratch(len(Q))
         for s in range(0, len(Q), _CHUNK):
             q = Q[s:s + _CHUNK]
-            g = _kernel_g(self.kernel, ev.r2(q).copy())  # (n, m)
+            g = _kernel_g(self.kernel, ev.r2(q, ws).copy())  # (n, m)
             diff = q[:, None, :] - self.nodes_[None, :, :]  # (n, m, 3)
             out[s:s + _CHUNK] = np.einsum("nm,ma,nmb->nab", g, self.coef_, diff) \
                 + self.affine_[1:].T[None]
@@ -270,11 +294,20 @@ class ThinPlateSpline:
         self._C = np.vstack([self.coef_, self.affine_[1:], self.affine_[:1]])  # (m + 4, 3)
 
     def predict_one(self, p: Any, out: np.ndarray | None = None) -> np.ndarray:
-        """Map one point p (3,) -> (3,), using preallocated buffers (no validation).
+        """Map one point p (3,) -> (3,), using buffers preallocated at fit time.
 
-        For the live loop: a handful of in-place numpy calls on the m nodes. Not
-        thread-safe (the buffers are shared); ``out`` may be a preallocated (3,) array.
+        For the live loop: a handful of in-place numpy calls on the m nodes. Only the shape
+        is checked (a scalar or a (1, 3) array is refused, never broadcast), not the values.
+        The result is a new array unless ``out``, a (3,) float64 array, is given. Not
+        thread-safe: the intermediate buffers belong to the map (use :meth:`predict` from
+        several threads).
         """
+        self._check_fitted()
+        p = np.asarray(p, dtype=np.float64)
+        if p.shape != (3,):
+            raise MappingError(f"predict_one takes one point of shape (3,), got shape "
+                               f"{p.shape}; expected (x, y, z) in metres (use predict for "
+                               "many points)")
         d, phi = self._d, self._phi
         np.subtract(self.nodes_, p, out=d)
         np.multiply(d, d, out=d)

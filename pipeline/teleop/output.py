@@ -94,8 +94,10 @@ class TeleopBagWriter:
         tmp = self._stack.enter_context(atomic_path(self.path, suffix=".mcap"))
         self._fh = self._stack.enter_context(open(tmp, "wb"))
         self._writer = Ros2Writer(self._fh, chunk_size=self.chunk_size)
+        # sorted: schema ids follow the names, not set order (which varies with the string
+        # hash seed), so the same run writes the same bytes, as episodes do
         self._schemas = {t: self._writer.register_msgdef(t, rosmsg.MSGDEFS[t])
-                         for t in set(TOPIC_TYPES.values())}
+                         for t in sorted(set(TOPIC_TYPES.values()))}
         return self
 
     def write(self, step: Step) -> None:
