@@ -32,7 +32,7 @@ import torch
 
 from pipeline.atomic import write_json
 from pipeline.episode import open_episode
-from pipeline.teleop.components import load_classifier, load_mapping
+from pipeline.teleop.components import load_mapping, load_streaming_classifier
 from pipeline.teleop.config import load_config
 from pipeline.teleop.loop import COMPUTE_STAGES, TeleopLoop, run_loop
 from pipeline.teleop.output import TeleopBagWriter
@@ -63,7 +63,7 @@ def main() -> int:
 
     cfg = load_config(args.profile)
     torch.set_num_threads(1)
-    clf = load_classifier(args.classifier, cfg)  # also sets torch to cfg.torch_threads
+    clf = load_streaming_classifier(args.classifier, cfg)  # also sets torch to cfg.torch_threads
     torch.set_num_threads(1)  # the benchmark is defined on one core, whatever the profile
     decoded = [decode_ms(p) for p in args.episodes]
     fps = decoded[0][3]

@@ -14,7 +14,6 @@ from pipeline.simulate.gripper import (
     HandBank,
     IdealHandState,
     ReplayHandState,
-    load_classifier,
 )
 
 
@@ -58,8 +57,11 @@ def test_bank_statistics():
 
 
 def test_missing_classifier_is_a_user_error(tmp_path):
+    from pipeline.classify.deploy import load_classifier
+    from pipeline.hands import CropConfig
+
     with pytest.raises(UserError, match="classifier model .* not found"):
-        load_classifier(tmp_path / "lrcn.safetensors")
+        load_classifier(tmp_path / "lrcn.safetensors", CropConfig())
 
 
 def test_bank_round_trip(tmp_path):

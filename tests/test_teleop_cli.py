@@ -103,14 +103,15 @@ def test_classifier_crop_mismatch(inputs, tmp_path, capsys):
 
 
 def test_crop_recorded_with_the_model_must_match(inputs, tmp_path):
+    from pipeline.classify.deploy import check_classifier
     from pipeline.errors import UserError
-    from pipeline.teleop.components import check_classifier
     from pipeline.teleop.config import TeleopConfig
 
+    cfg = TeleopConfig()
     meta = {"crop": {"k": 50.0, "threshold_m": 0.2, "size": 50, "depth_window": 5}}
     with pytest.raises(UserError, match=r"k 50.0 \(model\) vs 60.0 \(teleop\)"):
-        check_classifier(meta, 4, TeleopConfig(), "m")
-    check_classifier({"crop": TeleopConfig().crop.to_dict()}, 4, TeleopConfig(), "m")
+        check_classifier(meta, 4, cfg.crop, cfg.window, "m")
+    check_classifier({"crop": cfg.crop.to_dict()}, 4, cfg.crop, cfg.window, "m")
 
 
 def test_episode_without_needed_topics(inputs, tmp_path, capsys):

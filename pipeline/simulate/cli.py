@@ -79,21 +79,20 @@ def _config(args: argparse.Namespace) -> Any:
 
 
 def _resources(args: argparse.Namespace, cfg: Any) -> Any:
+    from pipeline.classify.deploy import load_classifier
     from pipeline.simulate.cohort import Resources, default_classifier
-    from pipeline.simulate.gripper import load_classifier
     from pipeline.simulate.scene import load_scene
 
     scene = load_scene(args.scene)
     clf = None
     if cfg.hand_source == "classifier":
-        from pipeline.classify.modelfile import read_meta
-        from pipeline.teleop.components import check_classifier
         from pipeline.teleop.config import load_config as teleop_config
 
         clf = str(args.classifier or default_classifier())
-        model = load_classifier(clf)  # refuse a missing model before any work starts
-        # the hand crops are cut as the teleop loop cuts them: the model must fit that
-        check_classifier(read_meta(clf), int(model.config.n), teleop_config(args.profile), clf)
+        # refuse a missing model before any work starts; the hand crops are cut as the
+        # teleop loop cuts them, so the model must fit that
+        tcfg = teleop_config(args.profile)
+        load_classifier(clf, tcfg.crop, tcfg.window)
     return Resources(scene, cfg, args.profile, clf)
 
 
@@ -238,7 +237,8 @@ def _trial(args: argparse.Namespace) -> int:
     tcfg = teleop_config(args.profile)
     rng = attempt_rng(cfg, sp, MAPPINGS.index(args.mapping), task.number, args.attempt)
     if cfg.hand_source == "classifier":
-        bank = record_bank(sp, _model(res.classifier), cfg.bank_frames, cfg.seed, tcfg.crop)
+        bank = record_bank(sp, _model(res.classifier, tcfg), cfg.bank_frames, cfg.seed,
+                           tcfg.crop)
         hands: Any = ReplayHandState(bank, rng)
     else:
         hands = IdealHandState(int(round(sp.person.closing_frames)))

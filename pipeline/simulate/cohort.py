@@ -41,7 +41,6 @@ from pipeline.simulate.gripper import (
     IdealHandState,
     ReplayHandState,
     closure_shift,
-    load_classifier,
     record_bank,
 )
 from pipeline.simulate.likert import answers, session_measures
@@ -80,12 +79,12 @@ def _workspace(profile: str) -> tuple[Any, Any]:
     return _CACHE["workspace"]
 
 
-def _model(path: str) -> Any:
+def _model(path: str, tcfg: Any) -> Any:
+    """The classifier at ``path`` (one per process), checked against the teleop crop."""
     if _CACHE.get("model_path") != path:
-        import torch
+        from pipeline.classify.deploy import load_classifier
 
-        torch.set_num_threads(1)
-        _CACHE["model"] = load_classifier(path)
+        _CACHE["model"] = load_classifier(path, tcfg.crop, tcfg.window, torch_threads=1)
         _CACHE["model_path"] = path
     return _CACHE["model"]
 
@@ -146,7 +145,7 @@ def run_participant(index: int, sp: SimParticipant, res: Resources,
     if cfg.hand_source == "classifier":
         if res.classifier is None:
             raise UserError("simulate: hand_source 'classifier' needs a classifier model")
-        bank = record_bank(sp, _model(res.classifier), cfg.bank_frames, cfg.seed,
+        bank = record_bank(sp, _model(res.classifier, tcfg), cfg.bank_frames, cfg.seed,
                            tcfg.crop)
         bank_stats = bank.stats()
 

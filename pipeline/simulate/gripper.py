@@ -22,7 +22,6 @@ participant's body model.
 from __future__ import annotations
 
 import math
-import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Final, Protocol
@@ -316,15 +315,3 @@ def record_bank(participant: object, model: object, frames: int, seed: int,
         else:
             lost = True
     return HandBank(closure, p, phase, int(model.config.n))  # type: ignore[attr-defined]
-
-
-def load_classifier(path: str | os.PathLike[str]) -> object:
-    """The trained classifier at ``path``; a missing model is a one-line :class:`UserError`."""
-    from pipeline.classify import load_model
-
-    p = Path(path)
-    st = p.with_suffix(".safetensors") if p.suffix in ("", ".json") else p
-    if not st.is_file():
-        raise UserError(f"classifier model {st} not found; train it first (make grid) or pass "
-                        "--classifier PATH")
-    return load_model(st)

@@ -1,11 +1,13 @@
 """One attempt of a task: a simulated participant teleoperating through the project's parts.
 
-Per frame (30 Hz), as in the teleop loop (``pipeline.teleop``): the participant's hand
-(intended position, plus the hand-centre shift of the current closure, plus the tracker's
-jitter) -> One-Euro filter -> the mapping in use (TPS-PM or NA-PM of the participant's own
-calibration) -> the safety gate (workspace clamp, step limit) -> the robot (a servo lag and
-speed limit) -> the scene; P(closed) from the participant's hand-state source -> the gripper
-debouncer -> the fingers. The participant acts on what they see: plan a movement through
+Per frame (30 Hz), through the teleop loop's own control law
+(:class:`pipeline.teleop.control.ControlLaw`, the object :class:`~pipeline.teleop.TeleopLoop`
+steps): the participant's hand (intended position, plus the hand-centre shift of the current
+closure, plus the tracker's jitter) and P(closed) from the participant's hand-state source
+go in; the law filters (One-Euro), maps (TPS-PM or NA-PM of the participant's own
+calibration), applies the safety gate (workspace clamp, step limit) and the gripper
+debouncer; its target and command go to the robot (a servo lag and speed limit), the
+fingers and the scene. The participant acts on what they see: plan a movement through
 their internal model (:mod:`pipeline.simulate.motor`), move, wait for the robot to settle,
 correct until the gripper is inside the tolerance, close or open the hand, check.
 
@@ -29,6 +31,7 @@ from pipeline.simulate.participant import SimParticipant
 from pipeline.simulate.scene import Scene
 from pipeline.simulate.tasks import TaskSpec, judge, new_world, on_place, place_point
 from pipeline.simulate.world import FINGERTIP_BELOW_TCP_M, STROKE_M, PhysicsConfig, World
+from pipeline.teleop.control import ControlLaw
 
 #: per-frame log columns of an attempt (see :class:`AttemptResult`)
 LOG_COLUMNS: Final[tuple[str, ...]] = ("u", "u_meas", "target", "tcp", "gap", "closed", "p",
@@ -119,17 +122,13 @@ class AttemptRunner:
                  rng: np.random.Generator, teleop: Any, cfg: TrialConfig = TrialConfig(),
                  physics: PhysicsConfig = PhysicsConfig(), practice_s: float = 0.0,
                  plan_factor: float = 1.0, attempt: int = 1) -> None:
-        from pipeline.teleop.filters import GripperDebouncer, OneEuroFilter
-        from pipeline.teleop.safety import SafetyGate
-
         self.task, self.scene, self.p, self.m = task, scene, participant, mapping
         self.hands, self.shift, self.rng, self.cfg = hands, shift, rng, cfg
         self.practice_s, self.plan_factor, self.attempt = practice_s, plan_factor, attempt
         self.world: World = new_world(task, scene, rng=np.random.default_rng(rng.integers(2**32)),
                                       cfg=physics)
-        self.filter = OneEuroFilter(teleop.one_euro)
-        self.safety = SafetyGate(mapping.clamp, teleop.safety)
-        self.debouncer = GripperDebouncer(teleop.gripper)
+        # the teleop loop's own control law (filter -> map -> safety -> gripper)
+        self.control = ControlLaw(mapping, mapping.clamp, teleop.control())
         self.dt = 1.0 / cfg.fps
         self.frame = 0
         self.limit = int(cfg.time_limit_s * cfg.fps)
@@ -164,16 +163,17 @@ class AttemptRunner:
             self.jitter = a * self.jitter + noise[i]
             u_meas = U[i] + sh[i] + self.jitter
             stamp = int(round(self.frame * 1e9 / self.cfg.fps))
-            u_f = np.array(self.filter(stamp, (u_meas[0], u_meas[1], u_meas[2])))
-            mapped = np.asarray(self.m.predict_one(u_f), dtype=np.float64).copy()
-            target, _ = self.safety.step(mapped)
-            d = (target - self.robot) * tau
-            n = math.sqrt(float(d @ d))
-            if n > vmax:
-                d *= vmax / n
-            self.robot = self.robot + d
             pi = float(P[i])
-            closed = self.debouncer.hold() if math.isnan(pi) else self.debouncer.update(pi)
+            step = self.control.step(u_meas, pi, stamp)
+            u_f, target, closed = step.u_filt, step.target, step.closed
+            if target is None:  # nothing commanded yet (arm never measured): the robot waits
+                target = np.full(3, np.nan)
+            else:
+                d = (target - self.robot) * tau
+                n = math.sqrt(float(d @ d))
+                if n > vmax:
+                    d *= vmax / n
+                self.robot = self.robot + d
             if closed != self.closed_cmd:
                 self.atomic += 1
                 self.closed_cmd = closed

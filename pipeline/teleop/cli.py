@@ -15,7 +15,7 @@ from typing import Any
 
 from pipeline.atomic import write_json
 from pipeline.errors import UserError
-from pipeline.teleop.components import MAPPINGS, load_classifier, load_mapping
+from pipeline.teleop.components import MAPPINGS, load_mapping, load_streaming_classifier
 from pipeline.teleop.config import load_config
 from pipeline.teleop.loop import LoopResult, TeleopLoop, run_loop
 from pipeline.teleop.output import TeleopBagWriter
@@ -61,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
     which = args.mapping or cfg.mapping
     # everything that can be refused is checked before the first frame
     source = open_source(args)
-    classifier = load_classifier(args.classifier, cfg)
+    classifier = load_streaming_classifier(args.classifier, cfg)
     loaded = load_mapping(args.map, which, force=args.force, profile=args.profile)
     if source.participant and source.participant != loaded.participant:
         print(f"warning: {source.name} shows {source.participant}, but {args.map} is the map of "

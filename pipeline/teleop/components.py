@@ -1,8 +1,9 @@
 """The project's own classifier, pose maps and workspace, loaded and checked for the loop.
 
 Everything that would make the loop silently wrong is refused here with one line:
-a classifier whose window length or crop does not match the loop's configuration, a map
-whose calibration QA rejected it (unless forced), a map without the requested NA-PM.
+a classifier whose window length or crop does not match the loop's configuration (checked by
+:mod:`pipeline.classify.deploy`), a map whose calibration QA rejected it (unless forced), a
+map without the requested NA-PM.
 """
 
 from __future__ import annotations
@@ -16,49 +17,19 @@ import numpy as np
 
 from pipeline.errors import UserError
 from pipeline.teleop.config import TeleopConfig
-from pipeline.teleop.loop import ArmMapping
+from pipeline.teleop.control import ArmMapping
 from pipeline.teleop.workspace import GridClamp
 
 MAPPINGS = ("tps", "napm")
 
 
-def check_classifier(meta: dict[str, Any], n: int, cfg: TeleopConfig, where: str) -> None:
-    """Refuse a model whose window or crop differs from the loop's (see the module doc).
+def load_streaming_classifier(path: str | os.PathLike[str], cfg: TeleopConfig) -> Any:
+    """A :class:`pipeline.classify.StreamingClassifier` for the model at ``path``, checked
+    against the loop's crop and window (:func:`pipeline.classify.deploy.load_classifier`)."""
+    from pipeline.classify import StreamingClassifier
+    from pipeline.classify.deploy import load_classifier
 
-    meta: the model's JSON side; n: its window length (frames).
-    """
-    from pipeline.classify.models import CROP
-
-    if cfg.window is not None and n != cfg.window:
-        raise UserError(f"{where}: classifier window is n = {n} frames, but the teleop "
-                        f"configuration requires n = {cfg.window}; expected a model trained on "
-                        f"{cfg.window}-frame windows (or set teleop.window to null)")
-    if cfg.crop.size != CROP:
-        raise UserError(f"{where}: classifier reads {CROP}x{CROP} crops, but the teleop "
-                        f"configuration cuts {cfg.crop.size}x{cfg.crop.size}; expected "
-                        f"teleop.crop.size = {CROP}")
-    trained = meta.get("crop")  # crop configuration of the training crops, when recorded
-    if isinstance(trained, dict):
-        mine = cfg.crop.to_dict()
-        diff = {k: (trained[k], mine[k]) for k in mine if k in trained and trained[k] != mine[k]}
-        if diff:
-            what = ", ".join(f"{k} {a!r} (model) vs {b!r} (teleop)" for k, (a, b) in diff.items())
-            raise UserError(f"{where}: classifier was trained on crops cut differently: {what}; "
-                            "expected the same crop configuration as the training data")
-
-
-def load_classifier(path: str | os.PathLike[str], cfg: TeleopConfig) -> Any:
-    """A :class:`pipeline.classify.StreamingClassifier` for the model at ``path``, checked."""
-    import torch
-
-    from pipeline.classify import StreamingClassifier, load_model
-    from pipeline.classify.modelfile import read_meta
-
-    torch.set_num_threads(cfg.torch_threads)
-    meta = read_meta(path)
-    model = load_model(path)
-    check_classifier(meta, int(model.config.n), cfg, str(path))
-    return StreamingClassifier(model)
+    return StreamingClassifier(load_classifier(path, cfg.crop, cfg.window, cfg.torch_threads))
 
 
 @dataclass

@@ -9,6 +9,7 @@ from typing import Any
 from pipeline.errors import UserError
 from pipeline.hands import CropConfig
 from pipeline.profiles import build_config, profile_section
+from pipeline.teleop.control import ControlConfig
 from pipeline.teleop.filters import GripperConfig, OneEuroConfig
 from pipeline.teleop.safety import SafetyConfig
 
@@ -36,6 +37,10 @@ class TeleopConfig:
         if not (isinstance(self.torch_threads, int) and self.torch_threads >= 1):
             raise UserError(f"teleop.torch_threads = {self.torch_threads!r}; expected an "
                             "integer >= 1")
+
+    def control(self) -> ControlConfig:
+        """The settings of the control law (filter, gripper stage, safety)."""
+        return ControlConfig(self.one_euro, self.gripper, self.safety)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

@@ -108,11 +108,19 @@ class GripperConfig:
     open_below: float = 0.4  # P(closed) at or below which it reads as open (in between: keep)
     debounce_frames: int = 3  # a new state must be read this many frames in a row to command it
     initial_closed: bool = False  # commanded state before the first reading (open)
+    # the plain reading "closed" is P(closed) >= this; a command that differs from it is
+    # flagged DEBOUNCED (the decision threshold a per-user calibration may move)
+    decision_threshold: float = 0.5
 
     def __post_init__(self) -> None:
         if not (0.0 <= self.open_below <= self.close_above <= 1.0):
             raise UserError(f"gripper: open_below {self.open_below!r} and close_above "
                             f"{self.close_above!r}; expected 0 <= open_below <= close_above <= 1")
+        if not (isinstance(self.decision_threshold, int | float)
+                and self.open_below <= self.decision_threshold <= self.close_above):
+            raise UserError(f"gripper: decision_threshold = {self.decision_threshold!r}; "
+                            f"expected a number in [open_below, close_above] = "
+                            f"[{self.open_below}, {self.close_above}]")
         if not (isinstance(self.debounce_frames, int) and self.debounce_frames >= 1):
             raise UserError(f"gripper: debounce_frames = {self.debounce_frames!r}; expected an "
                             "integer >= 1 (1 = no debounce)")

@@ -4,9 +4,13 @@ Per frame (paper §6: Kinect -> hand-state classification and hand-position tran
 robot, at 30 FPS)::
 
     decode -> crop (pipeline.hands.crop_hand) -> classify (streaming, P(closed))
-           -> arm (u_rs, paper §4.1) -> filter (One-Euro)
-           -> map (TPS-PM or NA-PM) -> safety (hold / clamp / step limit) -> gripper (debounce)
+           -> arm (u_rs, paper §4.1)
+           -> [control law, pipeline.teleop.control: filter (One-Euro) -> map (TPS-PM or
+               NA-PM) -> safety (hold / clamp / step limit) -> gripper (debounce)]
            -> sinks (ROS 2 bag, rerun)
+
+The loop measures u_rs and P(closed) from the frame; everything after that is the
+:class:`~pipeline.teleop.control.ControlLaw`, the same object the simulated trials drive.
 
 Every stage is timed with ``time.perf_counter_ns``. **end-to-end** (``e2e``) is the time from
 a decoded frame to its gripper target and command being ready (crop .. gripper); ``decode``
@@ -34,13 +38,15 @@ from pipeline.hands import Crop, crop_hand
 from pipeline.kinect import Intrinsics
 from pipeline.mapping.arm import arm_vector
 from pipeline.teleop.config import TeleopConfig
-from pipeline.teleop.filters import GripperDebouncer, OneEuroFilter
-from pipeline.teleop.safety import Flag, InterventionCounts, SafetyGate, Workspace
+from pipeline.teleop.control import CONTROL_STAGES, ArmMapping, ControlLaw
+from pipeline.teleop.safety import InterventionCounts, Workspace
 from pipeline.teleop.sources import FrameSource, SourceStopped
 
+__all__ = ["COMPUTE_STAGES", "ArmMapping", "HandStateModel", "LatencyLog", "LoopResult", "Sink",
+           "Step", "TeleopLoop", "run_loop"]
+
 #: Stages of the hot path, in order; e2e spans the first to the last of COMPUTE_STAGES.
-COMPUTE_STAGES: Final[tuple[str, ...]] = ("crop", "classify", "arm", "filter", "map", "safety",
-                                          "gripper")
+COMPUTE_STAGES: Final[tuple[str, ...]] = ("crop", "classify", "arm", *CONTROL_STAGES)
 
 
 class HandStateModel(Protocol):
@@ -54,16 +60,6 @@ class HandStateModel(Protocol):
 
     def reset(self) -> None:
         """Forget the window (tracking lost)."""
-        ...
-
-
-class ArmMapping(Protocol):
-    """Human arm -> gripper position (e.g. ``pipeline.mapping.PoseMap`` for TPS-PM or
-    ``pipeline.mapping.NaiveAffineMap`` for NA-PM, which carry their own mirroring and arm
-    length)."""
-
-    def predict_one(self, u_rs: np.ndarray) -> np.ndarray:
-        """u_rs (3,) metres (paper Eq. 4, not mirrored) -> target (3,), robot base frame, m."""
         ...
 
 
@@ -190,10 +186,7 @@ class TeleopLoop:
         self.intrinsics = intrinsics
         self.cfg = cfg
         self.hand = hand  # joint that gives the hand position (the map's; paper: right hand)
-        self.filter = OneEuroFilter(cfg.one_euro)
-        self.gripper = GripperDebouncer(cfg.gripper)
-        self.safety = SafetyGate(workspace, cfg.safety)
-        self._arm_was_lost = True
+        self.control = ControlLaw(mapping, workspace, cfg.control())
         self._crop_was_lost = False
 
     def step(self, index: int, frame: Any, lat: dict[str, int]) -> Step:
@@ -205,7 +198,6 @@ class TeleopLoop:
         t0 = clock()
         crop = crop_hand(frame.depth_mm, frame.joints, self.intrinsics, self.cfg.crop)
         t1 = clock()
-        flags = 0
         if crop.valid:
             if self._crop_was_lost:
                 self.classifier.reset()  # the window must not span the gap
@@ -217,34 +209,12 @@ class TeleopLoop:
         t2 = clock()
         u_raw = arm_vector(frame.joints, self.hand)
         t3 = clock()
-        arm_ok = bool(np.isfinite(u_raw).all())
-        if arm_ok:
-            if self._arm_was_lost:
-                self.filter.reset()  # start again from the new position, not from before the gap
-                self._arm_was_lost = False
-            u_filt = np.array(self.filter(frame.stamp_ns, (u_raw[0], u_raw[1], u_raw[2])))
-        else:
-            self._arm_was_lost = True
-            u_filt = np.full(3, np.nan)
-        t4 = clock()
-        mapped = self.mapping.predict_one(u_filt) if arm_ok else None
-        t5 = clock()
-        target, sflags = self.safety.step(mapped)
-        flags |= sflags
-        t6 = clock()
-        if crop.valid:
-            closed = self.gripper.update(p)
-            if (p >= 0.5) != closed:
-                flags |= Flag.DEBOUNCED
-        else:
-            closed = self.gripper.hold()
-            flags |= Flag.GRIPPER_HELD
-        t7 = clock()
+        c = self.control.step(u_raw, p, frame.stamp_ns, lat, t3)
+        t7 = c.t_end_ns
         c7 = time.thread_time_ns()
-        lat.update(crop=t1 - t0, classify=t2 - t1, arm=t3 - t2, filter=t4 - t3, map=t5 - t4,
-                   safety=t6 - t5, gripper=t7 - t6, e2e=t7 - t0, e2e_cpu=c7 - c0)
-        return Step(index, frame.stamp_ns, frame.label, crop, p, closed, u_raw, u_filt, mapped,
-                    target, flags, lat)
+        lat.update(crop=t1 - t0, classify=t2 - t1, arm=t3 - t2, e2e=t7 - t0, e2e_cpu=c7 - c0)
+        return Step(index, frame.stamp_ns, frame.label, crop, p, c.closed, u_raw, c.u_filt,
+                    c.mapped, c.target, c.flags, lat)
 
 
 def run_loop(source: FrameSource, loop: TeleopLoop, sinks: Sequence[Sink] = (),
