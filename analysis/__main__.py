@@ -10,6 +10,7 @@ from pipeline.cli import run_commands
 COMMANDS: dict[str, str] = {
     "participant": "analysis.participants",
     "stats": "analysis.stats",
+    "power": "analysis.power",
     "figures": "analysis.figures",
     "report": "analysis.report",
 }

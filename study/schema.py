@@ -1,9 +1,10 @@
-"""The participant folder contract: ids, vocabularies and the validation rules of each file.
+"""The participant folder contract: its files and the validation rules of each.
 
 A participant folder (see ``docs/study.md``) holds ``participant.json``, ``trials.csv`` and
 optionally ``likert.csv`` and a calibration recording. Readers here return tidy
-DataFrames or raise :class:`pipeline.errors.UserError` naming the file, the row and the rule
-(the rule's name in brackets, as listed in ``docs/study.md``).
+DataFrames or raise :class:`study.errors.UserError` naming the file, the row and the rule
+(the rule's name in brackets, as listed in ``docs/study.md``). Ids follow
+:mod:`study.ids`, the words :mod:`study.vocabulary`.
 """
 
 from __future__ import annotations
@@ -18,26 +19,28 @@ from typing import Any, Final, Literal
 import pandas as pd
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
-from pipeline.errors import UserError
+from study.errors import UserError
+from study.ids import ID_FORM, ID_RE, check_participant_id, is_id
+from study.vocabulary import (
+    ATOMIC_MOVES,
+    FREE_TEXT,
+    LIKERT_RANGE,
+    MAPPINGS,
+    MAX_ATTEMPTS,
+    OUTCOMES,
+    QUESTIONS,
+    SHORT,
+    SOURCES,
+    TASKS,
+)
+
+__all__ = ["ATOMIC_MOVES", "CALIBRATION_RE", "FREE_TEXT", "ID_FORM", "ID_RE", "LIKERT_COLUMNS",
+           "LIKERT_FILE", "LIKERT_RANGE", "MAPPINGS", "MAX_ATTEMPTS", "OUTCOMES",
+           "PARTICIPANT_FILE", "QUESTIONS", "SCHEMA_VERSION", "SHORT", "SOURCES", "TASKS",
+           "TRIALS_FILE", "TRIAL_COLUMNS", "ParticipantInfo", "check_participant_id",
+           "read_likert", "read_participant_json", "read_trials"]
 
 SCHEMA_VERSION: Final[int] = 1
-
-#: Pseudonymous ids: 1-4 lowercase letters then 1-4 digits (p1, syn01, sim12). No names,
-#: no separators, so an id is always a safe single path component.
-ID_RE: Final[re.Pattern[str]] = re.compile(r"[a-z]{1,4}[0-9]{1,4}")
-ID_FORM: Final[str] = "^[a-z]{1,4}[0-9]{1,4}$"
-
-SOURCES: Final[tuple[str, ...]] = ("real", "simulated")
-MAPPINGS: Final[tuple[str, ...]] = ("NA-PM", "TPS-PM")  # paper §4.2.1 and §4.2.2
-SHORT: Final[dict[str, str]] = {"NA-PM": "NA", "TPS-PM": "TPS"}  # axis and column labels
-TASKS: Final[tuple[int, ...]] = (1, 2, 3, 4, 5)  # paper §7.2
-#: Minimum number of atomic movements per task (paper §7.2, Table 4 row "atm").
-ATOMIC_MOVES: Final[dict[int, int]] = {1: 4, 2: 12, 3: 8, 4: 8, 5: 8}
-MAX_ATTEMPTS: Final[int] = 3  # "each specific task being offered a maximum of 3 trials"
-OUTCOMES: Final[tuple[str, ...]] = ("success", "fail")
-QUESTIONS: Final[tuple[str, ...]] = ("Q1", "Q2")  # Likert: smoothness, boundary difficulty
-FREE_TEXT: Final[tuple[str, ...]] = ("Q3", "Q4", "Q5")
-LIKERT_RANGE: Final[tuple[int, int]] = (1, 5)
 
 PARTICIPANT_FILE: Final[str] = "participant.json"
 TRIALS_FILE: Final[str] = "trials.csv"
@@ -47,21 +50,13 @@ LIKERT_COLUMNS: Final[tuple[str, ...]] = ("mapping", "question", "answer")
 CALIBRATION_RE: Final[re.Pattern[str]] = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]{0,63}\.mcap")
 
 
-def check_participant_id(value: object) -> str:
-    """Return ``value`` if it is a participant id of the documented form, else raise."""
-    if not isinstance(value, str) or ID_RE.fullmatch(value) is None:
-        raise UserError(f"invalid participant id {value!r}: expected {ID_FORM} "
-                        "(1-4 lowercase letters then 1-4 digits, e.g. p1 or sim01)")
-    return value
-
-
 class ParticipantInfo(BaseModel):
     """``participant.json``: who the participant is (pseudonymously) and where data came from."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     schema_version: Literal[1] = SCHEMA_VERSION
-    id: str  # of the form ID_FORM, equal to the folder name
+    id: str  # a study.ids id, equal to the folder name
     source: Literal["real", "simulated"]
     # Where the data comes from: a citation, a lab protocol, or the simulator and its seed.
     provenance: str | dict[str, Any]
@@ -76,8 +71,8 @@ class ParticipantInfo(BaseModel):
     @field_validator("id")
     @classmethod
     def _id(cls, v: str) -> str:
-        if ID_RE.fullmatch(v) is None:
-            raise ValueError(f"must match {ID_FORM}")
+        if not is_id(v):
+            raise ValueError(f"must be {ID_FORM}")
         return v
 
     @field_validator("provenance")

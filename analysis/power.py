@@ -1,0 +1,296 @@
+"""Simulation-based power analysis of the paired TPS-PM vs NA-PM comparison, per task.
+
+``python -m analysis power --cohort DIR`` reads the participant folders that
+``python -m pipeline simulate cohort`` and ``simulate pool`` wrote and writes
+``power.csv``, ``power.json`` and ``summary.json`` (default ``reports/simulation``).
+
+The quantity is the study's: per participant, task and mapping, the duration of the timed
+success (:func:`analysis.stats.outcomes`; a task failed three times has none and drops out
+of that task's pairs), compared between the mappings with the paired t-test (two-sided,
+``alpha``; scipy's ``ttest_rel``, as in :mod:`analysis.stats`), and overall the
+participant's mean duration per atomic movement over the tasks completed with both mappings.
+
+A pool of simulated participants (the cohort plus more drawn from the same generator)
+stands for the population; a study of n participants is n of them drawn with replacement,
+``reps`` times per n; the power at n is the fraction of those studies whose test rejects
+(with a Wilson 95% interval). Resampling a finite pool understates the spread between
+people for n much larger than the pool, so the answer for 80% power is also given from the
+pool's standardised effect d_z through the noncentral t (``analytic_n``, statsmodels'
+solver, as in :func:`analysis.stats.power_analysis`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+from pathlib import Path
+from typing import Any, Final
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+from analysis.stats import outcomes as study_outcomes
+from pipeline.atomic import atomic_path, write_json
+from pipeline.errors import UserError
+from study.folders import likert_frame, load_root, trials_frame
+from study.vocabulary import NA_PM as NA
+from study.vocabulary import TPS_PM as TPS
+
+DEFAULT_COHORT: Final[Path] = Path("dataset/derived/simulated")
+DEFAULT_OUT: Final[Path] = Path("reports/simulation")
+#: folders of ``simulate pool`` under the cohort folder (see pipeline.simulate.cli)
+POOL_DIR: Final[str] = "pool"
+IDEAL_POOL_DIR: Final[str] = "pool-ideal"
+
+
+def outcomes(trials: pd.DataFrame) -> pd.DataFrame:
+    """Per participant, task and mapping (see :func:`analysis.stats.outcomes`)."""
+    t = trials.copy()
+    if "source" not in t:
+        t["source"] = "simulated"
+    return study_outcomes(t)
+
+
+def paired_tables(out: pd.DataFrame) -> dict[str, pd.DataFrame]:
+    """key ("1".."5", "overall") -> DataFrame indexed by participant with NA-PM, TPS-PM."""
+    tables: dict[str, pd.DataFrame] = {}
+    for task, g in out.groupby("task"):
+        w = g.pivot_table(index="participant", columns="mapping", values="duration_s")
+        tables[str(int(task))] = w.reindex(columns=[NA, TPS]).dropna()
+    both = out.pivot_table(index=["participant", "task"], columns="mapping",
+                           values="per_atm").reindex(columns=[NA, TPS]).dropna()
+    tables["overall"] = both.groupby(level="participant").mean()
+    return tables
+
+
+def paired_test(na: np.ndarray, tps: np.ndarray) -> dict[str, Any]:
+    """Paired t-test of TPS-PM minus NA-PM: n, mean difference, its 95% CI, d_z, t, p."""
+    na = np.asarray(na, dtype=np.float64)
+    tps = np.asarray(tps, dtype=np.float64)
+    d = tps - na
+    n = len(d)
+    if n < 2:
+        return {"n": n, "mean_na": None, "mean_tps": None, "mean_diff": None, "ci95": None,
+                "dz": None, "t": None, "p": None}
+    sd = float(d.std(ddof=1))
+    mean = float(d.mean())
+    if sd > 0:
+        tt = stats.ttest_rel(tps, na)
+        ci = tt.confidence_interval(0.95)
+        t, p, ci95 = float(tt.statistic), float(tt.pvalue), [float(ci.low), float(ci.high)]
+    else:  # constant differences: scipy gives NaN; the test is decided by the sign
+        t = math.inf if mean > 0 else (-math.inf if mean < 0 else 0.0)
+        p, ci95 = (0.0 if mean else 1.0), [mean, mean]
+    return {"n": n, "mean_na": float(np.mean(na)), "mean_tps": float(np.mean(tps)),
+            "mean_diff": mean, "ci95": ci95, "dz": mean / sd if sd > 0 else None,
+            "t": t, "p": p}
+
+
+def _wilson(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    if n == 0:
+        return (math.nan, math.nan)
+    p = k / n
+    den = 1 + z * z / n
+    c = (p + z * z / (2 * n)) / den
+    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    return (c - h, c + h)
+
+
+def power_curve(d: np.ndarray, ns: tuple[int, ...], reps: int, alpha: float,
+                rng: np.random.Generator) -> list[dict[str, Any]]:
+    """Rejection rate of the paired t-test on differences ``d`` (m,) resampled to each n."""
+    d = np.asarray(d, dtype=np.float64)
+    rows = []
+    for n in ns:
+        if len(d) < 2 or n < 2:
+            rows.append({"n": n, "power": math.nan, "ci_low": math.nan, "ci_high": math.nan,
+                         "reps": 0})
+            continue
+        sample = d[rng.integers(0, len(d), size=(reps, n))]
+        mean = sample.mean(axis=1)
+        sd = sample.std(axis=1, ddof=1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = mean / (sd / math.sqrt(n))
+        t = np.where(sd > 0, t, np.where(mean != 0, np.inf, 0.0))
+        p = 2 * stats.t.sf(np.abs(t), n - 1)
+        k = int((p < alpha).sum())
+        lo, hi = _wilson(k, reps)
+        rows.append({"n": n, "power": k / reps, "ci_low": lo, "ci_high": hi, "reps": reps})
+    return rows
+
+
+def analytic_n(dz: float | None, alpha: float, power: float,
+               n_max: int = 5000) -> int | None:
+    """Participants for ``power`` of the two-sided paired t-test at effect d_z (noncentral t,
+    statsmodels' solver); None when the effect is zero or more than ``n_max`` would be
+    needed."""
+    from statsmodels.stats.power import TTestPower
+
+    if dz is None or not np.isfinite(dz) or dz == 0:
+        return None
+    guess = ((stats.norm.ppf(1 - alpha / 2) + stats.norm.ppf(power)) / abs(dz)) ** 2
+    if guess > 2 * n_max:
+        return None
+    try:
+        n = float(TTestPower().solve_power(effect_size=abs(dz), alpha=alpha, power=power,
+                                           alternative="two-sided"))
+    except (ValueError, RuntimeError):
+        return None
+    if not math.isfinite(n):
+        return None
+    n_int = max(math.ceil(n), 2)
+    return n_int if n_int <= n_max else None
+
+
+def power_analysis(pool: pd.DataFrame, ns: tuple[int, ...], reps: int, alpha: float,
+                   target: float, seed: int) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+    """(CSV rows, JSON document) of the power analysis on a pool's trials."""
+    out = outcomes(pool)
+    rows: list[dict[str, Any]] = []
+    doc: dict[str, Any] = {"pool_participants": int(out["participant"].nunique()),
+                           "reps": reps, "alpha": alpha, "target_power": target,
+                           "quantity": {"1-5": "duration_s of the timed success (s)",
+                                        "overall": "mean duration per atomic movement over "
+                                                   "tasks completed with both mappings (s)"},
+                           "difference": "TPS-PM minus NA-PM", "tasks": {}}
+    for key, tab in paired_tables(out).items():
+        rng = np.random.default_rng(np.random.SeedSequence([seed, 0x90E7,
+                                                            6 if key == "overall"
+                                                            else int(key)]))
+        test = paired_test(tab[NA].to_numpy(), tab[TPS].to_numpy())
+        curve = power_curve((tab[TPS] - tab[NA]).to_numpy(), ns, reps, alpha, rng)
+        for r in curve:
+            rows.append({"task": key, **r})
+        reached = [r["n"] for r in curve if r["power"] >= target]
+        doc["tasks"][key] = {"pool": test, "curve": curve,
+                             "n_for_target_resampled": reached[0] if reached else None,
+                             "n_for_target_analytic": analytic_n(test["dz"], alpha, target)}
+    return rows, doc
+
+
+def cohort_summary(trials: pd.DataFrame, likert: pd.DataFrame, alpha: float
+                   ) -> dict[str, Any]:
+    """Per task of the cohort: the paired test, failures and completion per mapping; Likert."""
+    out = outcomes(trials)
+    tasks: dict[str, Any] = {}
+    for key, tab in paired_tables(out).items():
+        test = paired_test(tab[NA].to_numpy(), tab[TPS].to_numpy())
+        entry: dict[str, Any] = {**test, "difference_detected": bool(
+            test["p"] is not None and test["p"] < alpha)}
+        if key != "overall":
+            g = out[out["task"] == int(key)]
+            entry["failures"] = {m: int(g.loc[g["mapping"] == m, "failures"].sum())
+                                 for m in (NA, TPS)}
+            entry["completed"] = {m: int(g.loc[g["mapping"] == m, "completed"].sum())
+                                  for m in (NA, TPS)}
+        tasks[key] = entry
+    lik: dict[str, Any] = {}
+    if not likert.empty:
+        for (q, m), g in likert.groupby(["question", "mapping"]):
+            a = g["answer"].to_numpy()
+            lik.setdefault(q, {})[m] = {"median": float(np.median(a)),
+                                        "iqr": [float(np.percentile(a, 25)),
+                                                float(np.percentile(a, 75))],
+                                        "n": int(len(a))}
+    return {"participants": int(out["participant"].nunique()), "alpha": alpha,
+            "difference": "TPS-PM minus NA-PM", "tasks": tasks,
+            "likert_simulated": lik}
+
+
+# --------------------------------------------------------------------------- command
+
+def _read_pool(folder: Path, what: str) -> tuple[dict[str, Any], pd.DataFrame]:
+    """pool.json and the trials of a pool written by ``pipeline simulate pool``."""
+    record = folder / "pool.json"
+    if not record.is_file():
+        raise UserError(f"{record}: no {what} (run `python -m pipeline simulate pool` first)")
+    meta = json.loads(record.read_text(encoding="utf-8"))
+    people = load_root(folder / "participants", source="simulated")
+    if sorted(p.id for p in people) != sorted(meta.get("participants", [])):
+        raise UserError(f"{folder}: participant folders differ from {record.name}; expected "
+                        "the pool as `simulate pool` wrote it (run it again)")
+    return meta, trials_frame(people)
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--cohort", type=Path, default=DEFAULT_COHORT,
+                   help=f"folder written by `pipeline simulate cohort` and `simulate pool` "
+                        f"(default {DEFAULT_COHORT})")
+    p.add_argument("--out", type=Path, default=DEFAULT_OUT,
+                   help=f"reports folder (default {DEFAULT_OUT})")
+    p.add_argument("--profile", default="quick",
+                   help="profile whose simulate section sets n, reps, alpha (default quick)")
+    p.add_argument("--hand-source", choices=("classifier", "ideal"), default=None,
+                   help="expected hand source of the cohort (checked)")
+
+
+def run(args: argparse.Namespace) -> int:
+    from pipeline.simulate.config import load_config
+
+    cohort_path = args.cohort / "cohort.json"
+    if not cohort_path.is_file():
+        raise UserError(f"{cohort_path}: no simulated cohort (run `python -m pipeline simulate "
+                        "cohort` first)")
+    cohort = json.loads(cohort_path.read_text(encoding="utf-8"))
+    cfg = load_config(args.profile)
+    source = str(cohort.get("config", {}).get("hand_source", cfg.hand_source))
+    if args.hand_source is not None and args.hand_source != source:
+        raise UserError(f"--hand-source {args.hand_source}: the cohort in {args.cohort} was "
+                        f"simulated with {source!r}")
+    cfg = dataclasses.replace(cfg, seed=int(cohort["seed"]), hand_source=source)
+    people = load_root(args.cohort / "participants", source="simulated")
+    if not people:
+        raise UserError(f"{args.cohort / 'participants'}: no simulated participants")
+    trials = trials_frame(people)
+    _, extra = _read_pool(args.cohort / POOL_DIR, "pool")
+    pool = pd.concat([trials, extra[trials.columns]], ignore_index=True)
+    rows, doc = power_analysis(pool, tuple(cfg.power_n), cfg.power_reps, cfg.alpha,
+                               cfg.target_power, cfg.seed)
+    rows = [{"hand_source": cfg.hand_source, **r} for r in rows]
+    doc.update({"label": "SIMULATED participants (pipeline.simulate)",
+                "hand_source": cfg.hand_source, "cohort": cohort["participants"],
+                "profile": args.profile, "config": cfg.to_dict()})
+    ideal_doc = None
+    if cfg.compare_ideal and cfg.hand_source != "ideal":
+        _, itrials = _read_pool(args.cohort / IDEAL_POOL_DIR, "ideal-hand pool")
+        irows, ideal_doc = power_analysis(itrials, tuple(cfg.power_n), cfg.power_reps,
+                                          cfg.alpha, cfg.target_power, cfg.seed)
+        rows += [{"hand_source": "ideal", **r} for r in irows]
+        doc["ideal_hand_source"] = ideal_doc
+    summary = cohort_summary(trials, likert_frame(people), cfg.alpha)
+    summary.update({"label": "SIMULATED participants (pipeline.simulate); Likert answers come "
+                             "from the response model of pipeline/simulate/likert.py",
+                    "pool": {k: v["pool"] for k, v in doc["tasks"].items()},
+                    "n_for_target_power": {k: {"resampled": v["n_for_target_resampled"],
+                                               "analytic": v["n_for_target_analytic"]}
+                                           for k, v in doc["tasks"].items()},
+                    "target_power": cfg.target_power, "bank": cohort.get("bank", {}),
+                    "profile": args.profile})
+    if ideal_doc is not None:
+        summary["ideal_hand_source"] = {
+            "what": "the same pool with a perfect hand-state reader (no classifier errors)",
+            "pool": {k: v["pool"] for k, v in ideal_doc["tasks"].items()},
+            "n_for_target_power": {k: {"resampled": v["n_for_target_resampled"],
+                                       "analytic": v["n_for_target_analytic"]}
+                                   for k, v in ideal_doc["tasks"].items()}}
+    args.out.mkdir(parents=True, exist_ok=True)
+    with atomic_path(args.out / "power.csv", suffix=".csv") as tmp:
+        pd.DataFrame(rows).to_csv(tmp, index=False)
+    write_json(args.out / "power.json", doc)
+    write_json(args.out / "summary.json", summary)
+    for key, v in doc["tasks"].items():
+        t = summary["tasks"][key]
+        n80 = v["n_for_target_resampled"] or v["n_for_target_analytic"]
+        line = (f"task {key}: cohort diff {t['mean_diff']:+.2f} (p {t['p']:.3g}), pool d_z "
+                f"{v['pool']['dz']:+.2f}, n for {cfg.target_power:.0%} power: {n80}"
+                if t["mean_diff"] is not None and v["pool"]["dz"] is not None
+                else f"task {key}: not enough pairs")
+        if ideal_doc is not None and ideal_doc["tasks"][key]["pool"]["dz"] is not None:
+            iv = ideal_doc["tasks"][key]
+            line += (f"; ideal hands: d_z {iv['pool']['dz']:+.2f}, n "
+                     f"{iv['n_for_target_resampled'] or iv['n_for_target_analytic']}")
+        print(line)
+    return 0
