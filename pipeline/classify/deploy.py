@@ -1,0 +1,67 @@
+"""A trained hand-state classifier, loaded and checked against the crops it will be fed.
+
+The one loader of the teleop loop, the simulated trials and the benchmarks: a model whose
+window length or crop configuration differs from the consumer's would be silently wrong,
+so it is refused here with one line.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+from pipeline.errors import UserError
+
+
+def check_classifier(meta: dict[str, Any], n: int, crop: Any, window: int | None,
+                     where: str) -> None:
+    """Refuse a model whose window or crop differs from the consumer's.
+
+    meta: the model's JSON side; n: its window length (frames); crop: the consumer's
+    :class:`pipeline.hands.CropConfig`; window: the window length the consumer requires
+    (None: any).
+    """
+    from pipeline.classify.models import CROP
+
+    if window is not None and n != window:
+        raise UserError(f"{where}: classifier window is n = {n} frames, but the teleop "
+                        f"configuration requires n = {window}; expected a model trained on "
+                        f"{window}-frame windows (or set teleop.window to null)")
+    if crop.size != CROP:
+        raise UserError(f"{where}: classifier reads {CROP}x{CROP} crops, but the teleop "
+                        f"configuration cuts {crop.size}x{crop.size}; expected "
+                        f"teleop.crop.size = {CROP}")
+    trained = meta.get("crop")  # crop configuration of the training crops, when recorded
+    if isinstance(trained, dict):
+        mine = crop.to_dict()
+        diff = {k: (trained[k], mine[k]) for k in mine if k in trained and trained[k] != mine[k]}
+        if diff:
+            what = ", ".join(f"{k} {a!r} (model) vs {b!r} (teleop)" for k, (a, b) in diff.items())
+            raise UserError(f"{where}: classifier was trained on crops cut differently: {what}; "
+                            "expected the same crop configuration as the training data")
+
+
+def load_classifier(path: str | os.PathLike[str], crop: Any, window: int | None = None,
+                    torch_threads: int | None = None) -> Any:
+    """The trained CNN/LRCN at ``path`` (the .safetensors, the .json or the stem), in eval
+    mode, checked by :func:`check_classifier`; wrap it in
+    :class:`pipeline.classify.StreamingClassifier` for frame-by-frame use.
+
+    torch_threads: set torch's intra-op threads first (None: leave them).
+    """
+    import torch
+
+    from pipeline.classify.modelfile import load_model, read_meta
+
+    p = Path(path)
+    st = p.with_suffix(".safetensors") if p.suffix in ("", ".json") else p
+    if not st.is_file():
+        raise UserError(f"classifier model {st} not found; train it first (make grid) or pass "
+                        "--classifier PATH")
+    if torch_threads is not None:
+        torch.set_num_threads(torch_threads)
+    meta = read_meta(st)
+    model = load_model(st)
+    check_classifier(meta, int(model.config.n), crop, window, str(path))
+    return model
