@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import bisect
 import os
-import re
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -30,6 +29,7 @@ from pipeline import rosmsg
 from pipeline.atomic import atomic_path
 from pipeline.errors import UserError
 from pipeline.kinect import DEPTH_HEIGHT, DEPTH_WIDTH, KINECT_V2, N_JOINTS, Intrinsics
+from study.ids import check_id
 
 #: Version of the episode format; readers accept the same major version.
 FORMAT_VERSION: Final[str] = "1.0"
@@ -57,22 +57,11 @@ REQUIRED_TOPICS: Final[dict[str, tuple[str, ...]]] = {
 DEPTH_ENCODINGS: Final[tuple[str, ...]] = ("16UC1", "32FC1")
 FRAME_ID: Final[str] = "kinect_depth"
 
-#: Ids become file names: letters, digits, '_' and '-', starting with a letter or digit.
-ID_PATTERN: Final[re.Pattern[str]] = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$")
-
 UNKNOWN: Final[int] = -1  # label / keypose of a frame without one
 
 
 class EpisodeError(UserError):
     """An episode file that cannot be read as this format."""
-
-
-def check_id(kind: str, value: str) -> str:
-    """Return ``value`` if it is a safe id, else raise :class:`UserError`."""
-    if not isinstance(value, str) or not ID_PATTERN.match(value):
-        raise UserError(f"invalid {kind} id {value!r}: expected letters, digits, '_' or '-' "
-                        "(1-64 characters, starting with a letter or digit)")
-    return value
 
 
 @dataclass(frozen=True)

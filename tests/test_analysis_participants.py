@@ -108,7 +108,7 @@ def test_existing_id_is_refused_unless_replace(root, tmp_path):
 
 
 @pytest.mark.parametrize("pid", ["../ex1", "ex1/../p1", "/tmp/ex1", "..", ".", "", "p1/",
-                                 "EX1", "ex1 ", "ex-1"])
+                                 "ex1\n", "ex1 ", "ex1.json", "nul"])
 def test_path_tricks_and_malformed_ids_are_refused(root, pid):
     before = snapshot(root)
     with pytest.raises(UserError, match="invalid participant id"):

@@ -152,24 +152,33 @@ def test_likert_answer_given_twice_is_rejected(tmp_path):
         schema.read_likert(path)
 
 
-@pytest.mark.parametrize("pid", ["p1", "sim01", "syn07", "abcd1234", "x0"])
+@pytest.mark.parametrize("pid", ["p1", "p5", "sim01", "syn07", "abcd1234", "x0", "P1",
+                                 "subject-07", "lab_A3", "u" * 64])
 def test_documented_ids_are_accepted(pid):
     assert schema.check_participant_id(pid) == pid
 
 
-@pytest.mark.parametrize("pid", ["", "P1", "p", "1", "p1/", "../p1", "p1/../p2", "/p1", "p 1",
-                                 "p1\n", "abcde1", "p12345", "p-1", "p_1", "p1.json", ".p1",
-                                 "john.smith", "JohnSmith1", "p1a", None, 7])
+@pytest.mark.parametrize("pid", ["", "p1/", "../p1", "p1/../p2", "/p1", "p 1", "p1\n", "p1.json",
+                                 ".p1", "..", "john.smith", "-p1", "_p1", "p1\\p2", "p1:", "u" * 65,
+                                 "con", "NUL", "com1", "pé", None, 7])
 def test_malformed_ids_are_refused(pid):
     with pytest.raises(UserError, match=re.escape(schema.ID_FORM)):
         schema.check_participant_id(pid)
+
+
+def test_one_id_rule_for_participants_and_episodes():
+    from pipeline.episode import check_id as episode_check_id
+    from study import ids
+
+    assert episode_check_id is ids.check_id and schema.check_participant_id is \
+        ids.check_participant_id
 
 
 INFO_CASES = {
     "unknown source": ({"source": "pilot"}, "source"),
     "missing provenance": ({"provenance": None}, "provenance"),
     "blank provenance": ({"provenance": "  "}, "provenance"),
-    "malformed id": ({"id": "P1"}, "id"),
+    "malformed id": ({"id": "p1/.."}, "id"),
     "unknown field": ({"name": "Jane Doe"}, "name"),
     "order with one mapping": ({"mapping_order": ["NA-PM", "NA-PM"]}, "mapping_order"),
     "calibration with a path": ({"calibration": "../calib.mcap"}, "calibration"),
@@ -228,7 +237,7 @@ def test_roots_hold_one_source_and_skip_hidden_and_plain_files(tmp_path):
     write_participant(tmp_path, "sim1", source="simulated")
     with pytest.raises(UserError, match=r"source 'simulated' .*\[source-root\]"):
         load_root(tmp_path, source="real")
-    (tmp_path / "Bad_Name").mkdir()
+    (tmp_path / "bad.name").mkdir()
     with pytest.raises(UserError, match="folder name is not a participant id"):
         load_root(tmp_path)
     assert load_root(tmp_path / "absent") == []

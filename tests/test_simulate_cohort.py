@@ -38,10 +38,12 @@ def test_missing_classifier_model_is_refused_with_one_line(tmp_path):
     assert not (tmp_path / "sim").exists()
 
 
-def test_power_without_a_cohort_is_refused(tmp_path):
-    r = run_cli("simulate", "power", "--cohort", str(tmp_path), "--out", str(tmp_path / "r"),
-                "--hand-source", "ideal")
+def test_pool_and_power_without_a_cohort_are_refused(tmp_path):
+    r = run_cli("simulate", "pool", "--cohort", str(tmp_path), "--hand-source", "ideal")
     assert r.returncode == 2 and "no simulated cohort" in r.stderr
+    r = run_analysis("power", "--cohort", str(tmp_path), "--out", str(tmp_path / "r"))
+    assert r.returncode == 2 and "no simulated cohort" in r.stderr
+    assert not (tmp_path / "r").exists()
 
 
 def test_counterbalanced_order():
@@ -118,8 +120,12 @@ def test_cohort_and_power_commands_end_to_end(tmp_path):
     assert r.returncode == 0, r.stderr
     assert [p.id for p in load_root(out / "participants", source="simulated")] == \
         ["sim01", "sim02"]
-    r = run_cli("simulate", "power", "--cohort", str(out), "--out", str(rep), "--profile",
-                str(prof))
+    r = run_analysis("power", "--cohort", str(out), "--out", str(rep), "--profile", str(prof))
+    assert r.returncode == 2 and "simulate pool" in r.stderr  # the pool is not drawn yet
+    r = run_cli("simulate", "pool", "--cohort", str(out), "--profile", str(prof))
+    assert r.returncode == 0, r.stderr
+    assert [p.id for p in load_root(out / "pool" / "participants")] == ["sim03"]
+    r = run_analysis("power", "--cohort", str(out), "--out", str(rep), "--profile", str(prof))
     assert r.returncode == 0, r.stderr
     power = json.loads((rep / "power.json").read_text())
     assert power["pool_participants"] == 3 and power["hand_source"] == "ideal"
@@ -129,6 +135,17 @@ def test_cohort_and_power_commands_end_to_end(tmp_path):
     assert set(summary["tasks"]) == {"1", "2", "3", "4", "5", "overall"}
     rows = (rep / "power.csv").read_text().splitlines()
     assert rows[0] == "hand_source,task,n,power,ci_low,ci_high,reps" and len(rows) == 1 + 6 * 2
-    bad = run_cli("simulate", "power", "--cohort", str(out), "--out", str(rep), "--profile",
-                  str(prof), "--hand-source", "classifier")
+    bad = run_cli("simulate", "pool", "--cohort", str(out), "--profile", str(prof),
+                  "--hand-source", "classifier")
     assert bad.returncode == 2 and "must use the same" in bad.stderr
+    bad = run_analysis("power", "--cohort", str(out), "--out", str(rep), "--profile",
+                       str(prof), "--hand-source", "classifier")
+    assert bad.returncode == 2 and "simulated with 'ideal'" in bad.stderr
+
+
+def run_analysis(*args: str):
+    import subprocess
+    import sys
+
+    return subprocess.run([sys.executable, "-m", "analysis", *args], cwd=ROOT,
+                          capture_output=True, text=True, timeout=120)

@@ -7,7 +7,7 @@ import pandas as pd
 import pytest
 from scipy import stats
 
-from pipeline.simulate.power import (
+from analysis.power import (
     analytic_n,
     cohort_summary,
     paired_test,

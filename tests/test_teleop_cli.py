@@ -45,8 +45,8 @@ def profile_file(tmp_path: Path, **teleop_section) -> Path:
     return path
 
 
-@pytest.mark.parametrize("mapping", ["tps", "napm"])
-def test_replay_writes_bag_latency_and_summary(inputs, tmp_path, mapping, capsys):
+@pytest.mark.parametrize(("mapping", "name"), [("tps", "TPS-PM"), ("NA-PM", "NA-PM")])
+def test_replay_writes_bag_latency_and_summary(inputs, tmp_path, mapping, name, capsys):
     out = tmp_path / f"run_{mapping}.mcap"
     rrd = tmp_path / f"run_{mapping}.rrd"
     assert teleop(*base(inputs, out), "--mapping", mapping, "--rrd", rrd) == 0
@@ -54,13 +54,13 @@ def test_replay_writes_bag_latency_and_summary(inputs, tmp_path, mapping, capsys
     bag = read_teleop_bag(out)
     assert bag.types == TOPIC_TYPES and len(bag.gripper) == n
     assert np.all(np.diff(bag.gripper_ns) > 0)
-    assert bag.meta["mapping"] == mapping and bag.meta["complete"] == "true"
+    assert bag.meta["mapping"] == name and bag.meta["complete"] == "true"  # one spelling
     lat = json.loads((tmp_path / f"run_{mapping}.latency.json").read_text())
     assert lat["n_frames"] == n and lat["median_ms"] > 0
     assert lat["median_over_frame_interval"] == pytest.approx(lat["median_ms"] / (1000 / 30))
     assert len(lat["per_frame_ms"]["e2e"]) == n and "viz" in lat["per_frame_ms"]
     summ = json.loads((tmp_path / f"run_{mapping}.summary.json").read_text())
-    assert summ["complete"] and summ["inputs"]["mapping"] == mapping
+    assert summ["complete"] and summ["inputs"]["mapping"] == name
     iv = summ["interventions"]["frames"]
     flags = bag.flags.astype(int)
     assert iv["CLAMPED"] == int((flags & 4 > 0).sum())

@@ -13,7 +13,6 @@ from typing import Any
 import numpy as np
 
 from pipeline.atomic import atomic_path, write_json
-from pipeline.episode import check_id
 from pipeline.errors import UserError
 from pipeline.mapping._checks import as_points, check_unisolvent
 from pipeline.mapping.config import MappingConfig, config_from_dict, load_config
@@ -23,6 +22,7 @@ from pipeline.mapping.qa import CalibrationQA
 from pipeline.mapping.session import CalibrationSession, read_session
 from pipeline.mapping.tps import ThinPlateSpline, check_kernel
 from pipeline.robot.keyposes import DEFAULT_PATH, read_keypose_csv
+from study.ids import check_id
 
 #: columns of qa.csv, one row per calibration attempt
 QA_COLUMNS = ("participant", "session", "attempt", "accepted", "used", "reasons", "messages",

@@ -18,11 +18,11 @@ from typing import Any, Final
 import numpy as np
 
 from pipeline.atomic import write_json
-from pipeline.episode import check_id
 from pipeline.errors import UserError
 from pipeline.mapping.arm import arm_vector
 from pipeline.mapping.napm import NaiveAffineMap
 from pipeline.mapping.tps import ThinPlateSpline
+from study.ids import check_id
 
 FORMAT: Final[str] = "tps-lrcn-teleop/pose-map"
 VERSION: Final[str] = "1.0"

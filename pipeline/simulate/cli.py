@@ -1,4 +1,4 @@
-"""Simulated task trials: `simulate cohort|power|trial|scene` (docs/simulation.md)."""
+"""Simulated task trials: `simulate cohort|pool|trial|scene` (docs/simulation.md)."""
 
 from __future__ import annotations
 
@@ -11,13 +11,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pandas as pd
 
-from pipeline.atomic import atomic_path, write_json
+from pipeline.atomic import write_json
 from pipeline.errors import UserError
 
 DEFAULT_OUT = Path("dataset/derived/simulated")
-DEFAULT_REPORTS = Path("reports/simulation")
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -40,16 +38,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help=f"output folder (default {DEFAULT_OUT})")
     c.add_argument("--participants", type=int, default=None,
                    help="cohort size (default: profile)")
-    w = sub.add_parser("power", help="power analysis and TPS-NA summary of a simulated cohort")
+    w = sub.add_parser("pool", help="draw the power analysis' pool of more simulated "
+                       "participants (participant folders beside the cohort)")
     _common(w)
     w.add_argument("--cohort", type=Path, default=DEFAULT_OUT,
-                   help=f"folder written by `simulate cohort` (default {DEFAULT_OUT})")
-    w.add_argument("--out", type=Path, default=DEFAULT_REPORTS,
-                   help=f"reports folder (default {DEFAULT_REPORTS})")
+                   help=f"folder written by `simulate cohort` (default {DEFAULT_OUT}); the "
+                        "pool goes to its pool/ and pool-ideal/")
     t = sub.add_parser("trial", help="simulate one attempt (and log it to rerun)")
     _common(t)
     t.add_argument("--task", required=True, help="task 1-5 (paper §7.2)")
-    t.add_argument("--mapping", required=True, help="NA-PM or TPS-PM")
+    t.add_argument("--mapping", required=True, help="NA-PM or TPS-PM (aliases napm, tps)")
     t.add_argument("--participant", default="sim01", help="simulated body simNN (default sim01)")
     t.add_argument("--map", type=Path, default=None,
                    help="drive with this map file (default: calibrate the participant)")
@@ -111,10 +109,16 @@ def _cohort(args: argparse.Namespace) -> int:
     return 0
 
 
-def _power(args: argparse.Namespace) -> int:
-    from analysis.participants import likert_frame, load_root, trials_frame
-    from pipeline.simulate.cohort import COHORT_FILE, draw_cohort, natural_index
-    from pipeline.simulate.power import cohort_summary, power_analysis
+def _pool(args: argparse.Namespace) -> int:
+    from pipeline.simulate.cohort import (
+        COHORT_FILE,
+        IDEAL_POOL_DIR,
+        POOL_DIR,
+        draw_cohort,
+        natural_index,
+        write_pool,
+    )
+    from study.folders import load_root
 
     cohort_path = args.cohort / COHORT_FILE
     if not cohort_path.is_file():
@@ -128,75 +132,40 @@ def _power(args: argparse.Namespace) -> int:
                         f"simulated with {source!r}; the pool must use the same")
     cfg = dataclasses.replace(cfg, seed=int(cohort["seed"]), hand_source=source)
     people = load_root(args.cohort / "participants", source="simulated")
-    trials = trials_frame(people)
     drawn = max([natural_index(p) for p in cohort["participants"]]
                 + [natural_index(e["id"]) for e in cohort["excluded"]])
     extra = max(cfg.power_pool - len(people), 0)
-    pool = trials
+    records: list[dict[str, Any]] = []
+    excluded: list[dict[str, Any]] = []
     if extra:
-        res = _resources(args, cfg)
-        records, excluded = draw_cohort(extra, res, cfg.jobs, start=drawn)
-        rows = [{"participant": r["id"], "source": "simulated", **t}
-                for r in records for t in r["trials"]]
-        extra_trials = pd.DataFrame(rows)
-        pool = pd.concat([trials, extra_trials[trials.columns]], ignore_index=True)
-        with atomic_path(args.cohort / "pool" / "trials.csv", suffix=".csv") as tmp:
-            extra_trials.to_csv(tmp, index=False)
-        write_json(args.cohort / "pool" / "pool.json",
-                   {"participants": [r["id"] for r in records], "excluded": excluded,
-                    "seed": cfg.seed, "profile": args.profile})
-    rows, doc = power_analysis(pool, tuple(cfg.power_n), cfg.power_reps, cfg.alpha,
-                               cfg.target_power, cfg.seed)
-    rows = [{"hand_source": cfg.hand_source, **r} for r in rows]
-    doc.update({"label": "SIMULATED participants (pipeline.simulate)",
-                "hand_source": cfg.hand_source, "cohort": cohort["participants"],
-                "profile": args.profile, "config": cfg.to_dict()})
-    ideal_doc = None
+        records, excluded = draw_cohort(extra, _resources(args, cfg), cfg.jobs, start=drawn)
+    write_pool(args.cohort / POOL_DIR, records, excluded, cfg, args.profile,
+               "more participants drawn after the cohort; the power analysis pools them with "
+               "the cohort")
+    print(f"simulate pool: {len(records)} more participants ({len(excluded)} excluded) -> "
+          f"{args.cohort / POOL_DIR}")
     if cfg.compare_ideal and cfg.hand_source != "ideal":
         # the same people with a perfect hand-state reader: the mappings' effect alone
         icfg = dataclasses.replace(cfg, hand_source="ideal")
-        ires = _resources(args, icfg)
-        irecs, _ = draw_cohort(cfg.power_pool, ires, cfg.jobs)
-        itrials = pd.DataFrame([{"participant": r["id"], "source": "simulated", **t}
-                                for r in irecs for t in r["trials"]])
-        irows, ideal_doc = power_analysis(itrials, tuple(cfg.power_n), cfg.power_reps,
-                                          cfg.alpha, cfg.target_power, cfg.seed)
-        rows += [{"hand_source": "ideal", **r} for r in irows]
-        doc["ideal_hand_source"] = ideal_doc
-    summary = cohort_summary(trials, likert_frame(people), cfg.alpha)
-    summary.update({"label": "SIMULATED participants (pipeline.simulate); Likert answers come "
-                             "from the response model of pipeline/simulate/likert.py",
-                    "pool": {k: v["pool"] for k, v in doc["tasks"].items()},
-                    "n_for_target_power": {k: {"resampled": v["n_for_target_resampled"],
-                                               "analytic": v["n_for_target_analytic"]}
-                                           for k, v in doc["tasks"].items()},
-                    "target_power": cfg.target_power, "bank": cohort.get("bank", {}),
-                    "profile": args.profile})
-    if ideal_doc is not None:
-        summary["ideal_hand_source"] = {
-            "what": "the same pool with a perfect hand-state reader (no classifier errors)",
-            "pool": {k: v["pool"] for k, v in ideal_doc["tasks"].items()},
-            "n_for_target_power": {k: {"resampled": v["n_for_target_resampled"],
-                                       "analytic": v["n_for_target_analytic"]}
-                                   for k, v in ideal_doc["tasks"].items()}}
-    args.out.mkdir(parents=True, exist_ok=True)
-    with atomic_path(args.out / "power.csv", suffix=".csv") as tmp:
-        pd.DataFrame(rows).to_csv(tmp, index=False)
-    write_json(args.out / "power.json", doc)
-    write_json(args.out / "summary.json", summary)
-    for key, v in doc["tasks"].items():
-        t = summary["tasks"][key]
-        n80 = v["n_for_target_resampled"] or v["n_for_target_analytic"]
-        line = (f"task {key}: cohort diff {t['mean_diff']:+.2f} (p {t['p']:.3g}), pool d_z "
-                f"{v['pool']['dz']:+.2f}, n for {cfg.target_power:.0%} power: {n80}"
-                if t["mean_diff"] is not None and v["pool"]["dz"] is not None
-                else f"task {key}: not enough pairs")
-        if ideal_doc is not None and ideal_doc["tasks"][key]["pool"]["dz"] is not None:
-            iv = ideal_doc["tasks"][key]
-            line += (f"; ideal hands: d_z {iv['pool']['dz']:+.2f}, n "
-                     f"{iv['n_for_target_resampled'] or iv['n_for_target_analytic']}")
-        print(line)
+        irecs, iexcl = draw_cohort(cfg.power_pool, _resources(args, icfg), cfg.jobs)
+        write_pool(args.cohort / IDEAL_POOL_DIR, irecs, iexcl, icfg, args.profile,
+                   "the pool's people again with a perfect hand-state reader (no classifier "
+                   "errors)")
+        print(f"simulate pool: {len(irecs)} participants with ideal hands -> "
+              f"{args.cohort / IDEAL_POOL_DIR}")
+    else:
+        _remove_stale(args.cohort / IDEAL_POOL_DIR)
     return 0
+
+
+def _remove_stale(folder: Path) -> None:
+    """Remove an ideal-hand pool of an earlier configuration (only what ``pool`` writes)."""
+    import shutil
+
+    from pipeline.simulate.cohort import POOL_FILE
+
+    if (folder / POOL_FILE).is_file():
+        shutil.rmtree(folder)
 
 
 def _trial(args: argparse.Namespace) -> int:
@@ -218,11 +187,10 @@ def _trial(args: argparse.Namespace) -> int:
     from pipeline.simulate.tasks import get_task
     from pipeline.simulate.trial import AttemptRunner
     from pipeline.teleop.config import load_config as teleop_config
+    from study.vocabulary import mapping_name
 
     task = get_task(args.task)
-    if args.mapping not in MAPPINGS:
-        raise UserError(f"unknown mapping {args.mapping!r}: expected one of "
-                        f"{', '.join(MAPPINGS)}")
+    mapping_arg = mapping_name(args.mapping, "--mapping")
     m = re.fullmatch(r"sim([0-9]{1,4})", args.participant)
     if m is None or int(m.group(1)) < 1:
         raise UserError(f"--participant {args.participant!r}: expected a simulated body "
@@ -233,9 +201,9 @@ def _trial(args: argparse.Namespace) -> int:
     sp = sample_participants(k, cfg.seed, cfg.noise_scale)[k - 1]
     pm = load_map(args.map) if args.map is not None else calibrate(sp, args.profile)[0]
     ws, clamp = _workspace(args.profile)
-    mapping = from_pose_map(pm, args.mapping, sp, ws, clamp)
+    mapping = from_pose_map(pm, mapping_arg, sp, ws, clamp)
     tcfg = teleop_config(args.profile)
-    rng = attempt_rng(cfg, sp, MAPPINGS.index(args.mapping), task.number, args.attempt)
+    rng = attempt_rng(cfg, sp, MAPPINGS.index(mapping_arg), task.number, args.attempt)
     if cfg.hand_source == "classifier":
         bank = record_bank(sp, _model(res.classifier, tcfg), cfg.bank_frames, cfg.seed,
                            tcfg.crop)
@@ -253,7 +221,7 @@ def _trial(args: argparse.Namespace) -> int:
     if args.rrd is not None:
         from pipeline.viz.trial import log_trial
 
-        log_trial(r, res.scene, args.rrd, f"{sp.pid}-task{task.number}-{args.mapping}")
+        log_trial(r, res.scene, args.rrd, f"{sp.pid}-task{task.number}-{mapping_arg}")
     print(json.dumps(r.summary(), default=float))
     return 0
 
@@ -269,5 +237,5 @@ def _scene(args: argparse.Namespace) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    return {"cohort": _cohort, "power": _power, "trial": _trial, "scene": _scene}[args.action](
+    return {"cohort": _cohort, "pool": _pool, "trial": _trial, "scene": _scene}[args.action](
         args)

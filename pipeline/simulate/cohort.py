@@ -17,7 +17,7 @@ of worker processes):
 
 Outputs (``--out``, default ``dataset/derived/simulated``): ``participants/<id>/`` in the
 study's participant-folder schema with source "simulated" (written with
-``analysis.participants.write_participant``), ``records/<id>.json`` (every attempt, the
+``study.folders.write_participant``), ``records/<id>.json`` (every attempt, the
 calibration verdicts, bank statistics, Likert inputs), ``maps/<id>.json`` (the accepted
 map file) and ``cohort.json`` (the run: configuration, cohort, exclusions).
 """
@@ -52,6 +52,9 @@ from pipeline.simulate.trial import AttemptResult, AttemptRunner
 
 SIMULATOR: Final[str] = "pipeline.simulate/1"
 COHORT_FILE: Final[str] = "cohort.json"
+POOL_DIR: Final[str] = "pool"  # more participants for the power analysis (simulate pool)
+IDEAL_POOL_DIR: Final[str] = "pool-ideal"  # the pool again with ideal hand-state readers
+POOL_FILE: Final[str] = "pool.json"
 _CACHE: dict[str, Any] = {}  # per process: classifier model, workspace, clamp
 
 
@@ -261,16 +264,9 @@ def write_cohort(out: Path, records: list[dict[str, Any]], excluded: list[dict[s
                  cfg: SimulateConfig, profile: str, classifier: str | None,
                  scene: Scene) -> dict[str, Any]:
     """Participant folders, records, maps and cohort.json under ``out``, atomically."""
-    from analysis.participants import load_root, write_participant
     from pipeline.mapping.mapfile import map_from_dict, save_map
 
-    with atomic_dir(out / "participants") as tmp:
-        for rec in records:
-            trials = pd.DataFrame(rec["trials"])
-            likert = pd.DataFrame([{k: a[k] for k in ("mapping", "question", "answer")}
-                                   for a in rec["likert"]])
-            write_participant(tmp, participant_info(rec, profile, cfg.seed), trials, likert)
-    load_root(out / "participants", source="simulated")
+    write_participants(out / "participants", records, profile, cfg.seed)
     with atomic_dir(out / "records") as tmp:
         for rec in records:
             write_json(tmp / f"{rec['id']}.json",
@@ -288,6 +284,32 @@ def write_cohort(out: Path, records: list[dict[str, Any]], excluded: list[dict[s
               "config": cfg.to_dict()}
     write_json(out / COHORT_FILE, cohort)
     return cohort
+
+
+def write_participants(folder: Path, records: list[dict[str, Any]], profile: str,
+                       seed: int) -> None:
+    """The records' participant folders (study.folders schema), replacing ``folder``
+    atomically, then read back as the analysis reads them."""
+    from study.folders import load_root, write_participant
+
+    with atomic_dir(folder) as tmp:
+        for rec in records:
+            trials = pd.DataFrame(rec["trials"])
+            likert = pd.DataFrame([{k: a[k] for k in ("mapping", "question", "answer")}
+                                   for a in rec["likert"]])
+            write_participant(tmp, participant_info(rec, profile, seed), trials, likert)
+    load_root(folder, source="simulated")
+
+
+def write_pool(out: Path, records: list[dict[str, Any]], excluded: list[dict[str, Any]],
+               cfg: SimulateConfig, profile: str, what: str) -> None:
+    """A pool for the power analysis: ``out/participants/`` and ``out/pool.json``, replacing
+    ``out`` atomically."""
+    with atomic_dir(out) as tmp:
+        write_participants(tmp / "participants", records, profile, cfg.seed)
+        write_json(tmp / POOL_FILE, {"what": what, "participants": [r["id"] for r in records],
+                                     "excluded": excluded, "seed": cfg.seed,
+                                     "hand_source": cfg.hand_source, "profile": profile})
 
 
 def natural_index(pid: str) -> int:

@@ -9,7 +9,7 @@ the robot workspace, i.e. the map as the participant experiences it.
 
 from __future__ import annotations
 
-from typing import Any, Final
+from typing import Any
 
 import numpy as np
 
@@ -17,8 +17,10 @@ from pipeline.errors import UserError
 from pipeline.simulate.motor import affine_gain
 from pipeline.simulate.participant import SimParticipant
 from pipeline.simulate.trial import MappingInUse
+from study.vocabulary import MAPPINGS, TPS_PM, mapping_name
 
-MAPPINGS: Final[tuple[str, ...]] = ("NA-PM", "TPS-PM")  # the study's names (analysis.schema)
+__all__ = ["MAPPINGS", "from_pose_map", "mapping_in_use"]
+
 
 
 def mapping_in_use(name: str, predictor: Any, workspace: Any, clamp: Any,
@@ -28,8 +30,7 @@ def mapping_in_use(name: str, predictor: Any, workspace: Any, clamp: Any,
     workspace: ``contains(P)`` and ``project(P) -> (P', moved)`` (a RobotWorkspace);
     clamp: an object with ``clamp(xyz)`` (the teleop safety gate's workspace).
     """
-    if name not in MAPPINGS:
-        raise UserError(f"unknown mapping {name!r}: expected one of {', '.join(MAPPINGS)}")
+    name = mapping_name(name)
 
     def raw(U: np.ndarray) -> np.ndarray:
         return predictor.predict(np.atleast_2d(U))
@@ -50,5 +51,5 @@ def from_pose_map(pose_map: Any, name: str, participant: SimParticipant, workspa
                             for r in pose_map.qa.get("reasons", [])[:2]) or "no reason recorded"
         raise UserError(f"participant {pose_map.participant}: no accepted calibration (QA "
                         f"rejected it: {reasons}); expected an accepted map")
-    predictor = pose_map if name == "TPS-PM" else pose_map.napm_map()
+    predictor = pose_map if mapping_name(name) == TPS_PM else pose_map.napm_map()
     return mapping_in_use(name, predictor, workspace, clamp, participant)

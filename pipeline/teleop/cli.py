@@ -15,11 +15,12 @@ from typing import Any
 
 from pipeline.atomic import write_json
 from pipeline.errors import UserError
-from pipeline.teleop.components import MAPPINGS, load_mapping, load_streaming_classifier
+from pipeline.teleop.components import load_mapping, load_streaming_classifier
 from pipeline.teleop.config import load_config
 from pipeline.teleop.loop import LoopResult, TeleopLoop, run_loop
 from pipeline.teleop.output import TeleopBagWriter
 from pipeline.teleop.sources import FrameSource, ReplaySource
+from study.vocabulary import mapping_name
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -30,8 +31,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="participant's map file (python -m pipeline calibrate)")
     p.add_argument("--classifier", type=Path, required=True, metavar="MODEL",
                    help="hand-state model (.safetensors beside its .json)")
-    p.add_argument("--mapping", choices=MAPPINGS, default=None,
-                   help="pose map: tps (TPS-PM) or napm (NA-PM); default from the profile")
+    p.add_argument("--mapping", default=None, metavar="NAME",
+                   help="pose map: TPS-PM (alias tps) or NA-PM (alias napm); default from the "
+                        "profile")
     p.add_argument("--realtime", action="store_true",
                    help="pace the replay by the frame stamps (default: as fast as possible)")
     p.add_argument("--speed", type=float, default=1.0, help="replay speed factor for --realtime")
@@ -58,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
     if args.out.suffix != ".mcap":
         raise UserError(f"--out {args.out}: expected a .mcap file name")
     cfg = load_config(args.profile)
-    which = args.mapping or cfg.mapping
+    which = mapping_name(args.mapping, "--mapping") if args.mapping else cfg.mapping
     # everything that can be refused is checked before the first frame
     source = open_source(args)
     classifier = load_streaming_classifier(args.classifier, cfg)

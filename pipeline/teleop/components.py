@@ -19,8 +19,7 @@ from pipeline.errors import UserError
 from pipeline.teleop.config import TeleopConfig
 from pipeline.teleop.control import ArmMapping
 from pipeline.teleop.workspace import GridClamp
-
-MAPPINGS = ("tps", "napm")
+from study.vocabulary import TPS_PM, mapping_name
 
 
 def load_streaming_classifier(path: str | os.PathLike[str], cfg: TeleopConfig) -> Any:
@@ -46,7 +45,8 @@ class LoadedMap:
 
 def load_mapping(path: str | os.PathLike[str], which: str, force: bool = False,
                  profile: str = "quick") -> LoadedMap:
-    """TPS-PM (``which="tps"``) or NA-PM (``"napm"``) of the map file at ``path``.
+    """TPS-PM or NA-PM (``which``, any spelling of :func:`study.vocabulary.mapping_name`) of
+    the map file at ``path``.
 
     A map whose QA rejected it is refused unless ``force``. The workspace for clamping is the
     one bounded by the map's robot keyposes, of the shape stored with the map (else the
@@ -55,8 +55,7 @@ def load_mapping(path: str | os.PathLike[str], which: str, force: bool = False,
     from pipeline.mapping.config import load_config
     from pipeline.mapping.mapfile import load_map
 
-    if which not in MAPPINGS:
-        raise UserError(f"unknown mapping {which!r}: expected one of {', '.join(MAPPINGS)}")
+    which = mapping_name(which)
     path = Path(path)
     pm = load_map(path)
     reasons = [str(r.get("message", r)) if isinstance(r, dict) else str(r)
@@ -65,7 +64,7 @@ def load_mapping(path: str | os.PathLike[str], which: str, force: bool = False,
         why = "; ".join(reasons[:3]) or "no reason recorded"
         raise UserError(f"{path}: calibration QA rejected this map ({why}); expected an "
                         "accepted map: recalibrate, or pass --force to drive with it anyway")
-    mapping: ArmMapping = pm if which == "tps" else pm.napm_map()
+    mapping: ArmMapping = pm if which == TPS_PM else pm.napm_map()
     mcfg = load_config(profile)
     shape = str(pm.extra.get("workspace_shape", mcfg.workspace_shape))  # as the map was fitted
     ws = robot_workspace(pm.robot_keyposes, shape, mcfg.workspace_spacing_m)

@@ -12,13 +12,14 @@ from pipeline.profiles import build_config, profile_section
 from pipeline.teleop.control import ControlConfig
 from pipeline.teleop.filters import GripperConfig, OneEuroConfig
 from pipeline.teleop.safety import SafetyConfig
+from study.vocabulary import TPS_PM, mapping_name
 
 
 @dataclass(frozen=True)
 class TeleopConfig:
     """Configuration of the loop (the ``teleop`` section of a profile)."""
 
-    mapping: str = "tps"  # default pose map: "tps" (TPS-PM) or "napm" (NA-PM)
+    mapping: str = TPS_PM  # default pose map: "TPS-PM" or "NA-PM" (aliases tps, napm accepted)
     crop: CropConfig = field(default_factory=CropConfig)  # hand crop (paper §5.1)
     window: int | None = None  # required classifier window n (frames); None = the model's own
     one_euro: OneEuroConfig = field(default_factory=OneEuroConfig)  # hand-position filter
@@ -29,8 +30,8 @@ class TeleopConfig:
     torch_threads: int = 1
 
     def __post_init__(self) -> None:
-        if self.mapping not in ("tps", "napm"):
-            raise UserError(f"teleop.mapping = {self.mapping!r}; expected 'tps' or 'napm'")
+        # one spelling from here on (frozen dataclass: set through object.__setattr__)
+        object.__setattr__(self, "mapping", mapping_name(self.mapping, "teleop.mapping"))
         if self.window is not None and not (isinstance(self.window, int) and self.window >= 1):
             raise UserError(f"teleop.window = {self.window!r}; expected a positive number of "
                             "frames or null")
