@@ -14,7 +14,7 @@ COMMANDS: dict[str, str] = {
     "grid": "pipeline.classify.cli",
     "predict": "pipeline.viz.classifier",
     "calibration-synth": "pipeline.mapping.calibsynth",
-    "calibrate": "pipeline.mapping.calibrate",
+    "calibrate": "pipeline.calibrate_cli",
     "mapping-compare": "pipeline.mapping.compare",
     "teleop": "pipeline.teleop.cli",
     "simulate": "pipeline.simulate.cli",

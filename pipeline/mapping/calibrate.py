@@ -1,4 +1,9 @@
-"""Fit per-participant pose maps from calibration sessions, with automatic QA verdicts."""
+"""Fit per-participant pose maps from calibration sessions, with automatic QA verdicts.
+
+No rerun logging here (the mapping layer does not import the viz package): the
+``calibrate`` command's ``--rrd-dir`` is added by :mod:`pipeline.calibrate_cli`, and
+``python -m pipeline viz calibration`` logs any map file.
+"""
 
 from __future__ import annotations
 
@@ -141,13 +146,24 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--profile", default="quick", help="profile name or .json")
     p.add_argument("--kernel", default=None, help="TPS kernel r | r2logr (default: profile)")
     p.add_argument("--smoothing", type=float, default=None, help="TPS lambda (default: profile)")
-    p.add_argument("--rrd-dir", type=Path, default=None,
-                   help="also write a rerun log calibration_<participant>.rrd here")
     p.add_argument("--exit-zero", action="store_true",
                    help="exit 0 even when a participant has no accepted calibration")
 
 
 def run(args: argparse.Namespace) -> int:
+    maps, code, error = write_calibration(args)
+    if error is not None:
+        raise error
+    return code
+
+
+def write_calibration(args: argparse.Namespace
+                      ) -> tuple[dict[str, PoseMap], int, UserError | None]:
+    """The calibrate command's work: maps, QA reports and the index written.
+
+    Returns (the maps written, the exit code, the error to raise once the caller is done
+    with the maps: a participant whose last attempt cannot be fitted, else None).
+    """
     cfg = load_config(args.profile)
     over = {k: v for k, v in (("kernel", args.kernel), ("smoothing", args.smoothing))
             if v is not None}
@@ -188,9 +204,6 @@ def run(args: argparse.Namespace) -> int:
     _write_reports(args, records, maps, cfg)
     for pid, pm in maps.items():
         save_map(args.maps / f"{pid}.json", pm)
-        if args.rrd_dir is not None:
-            from pipeline.viz.calibration import log_calibration
-            log_calibration(pm, args.rrd_dir / f"calibration_{pid}.rrd")
     _update_index(args.maps, maps)
     unfit = sorted(set(records) - set(maps))
     rejected = sorted(pid for pid, pm in maps.items() if not pm.qa_accepted)
@@ -198,12 +211,13 @@ def run(args: argparse.Namespace) -> int:
     print(f"calibrate: {len(maps)} maps from {n_att} attempts of {len(records)} "
           f"participants; accepted {len(maps) - len(rejected)}, rejected {rejected or 'none'} "
           f"-> {args.maps}")
+    error = None
     if unfit:
         last = records[unfit[0]][-1]
-        raise UserError(f"{last['source']}: no map can be fitted for {', '.join(unfit)}: the "
-                        "last attempt's keyposes are untracked or degenerate ("
-                        + "; ".join(x["message"] for x in last["report"]["reasons"]) + ")")
-    return 0 if (args.exit_zero or not rejected) else 1
+        error = UserError(f"{last['source']}: no map can be fitted for {', '.join(unfit)}: the "
+                          "last attempt's keyposes are untracked or degenerate ("
+                          + "; ".join(x["message"] for x in last["report"]["reasons"]) + ")")
+    return maps, 0 if (args.exit_zero or not rejected) else 1, error
 
 
 def _update_index(folder: Path, maps: dict[str, PoseMap]) -> None:

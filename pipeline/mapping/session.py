@@ -13,15 +13,17 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Final
+from typing import TYPE_CHECKING, Any, Final
 
 import numpy as np
 
-from pipeline.episode import Episode, read_episode
 from pipeline.errors import UserError
 from pipeline.mapping.arm import arm_vector, tracked
 from pipeline.mapping.config import MappingConfig
 from pipeline.mapping.napm import stretch_arm_length
+
+if TYPE_CHECKING:  # the MCAP reader is imported by read_session only: the QA and the maps
+    from pipeline.episode import Episode  # that use Hold need no episode I/O
 
 N_KEYPOSES: Final[int] = 16
 STRETCH_PROMPT: Final[int] = 16
@@ -121,5 +123,7 @@ def holds_from_episode(ep: Episode, cfg: MappingConfig, where: str = "") -> Cali
 def read_session(path: str | os.PathLike[str], cfg: MappingConfig) -> CalibrationSession:
     """Read a calibration MCAP and extract its keyposes."""
     path = Path(path)
+    from pipeline.episode import read_episode
+
     ep = read_episode(path, kind="calibration")
     return holds_from_episode(ep, cfg, str(path))

@@ -1,0 +1,31 @@
+"""Fit per-participant pose maps from calibration sessions, with automatic QA verdicts.
+
+The ``calibrate`` command: :mod:`pipeline.mapping.calibrate` does the work; this command
+layer adds ``--rrd-dir`` (a rerun log per map, :func:`pipeline.viz.calibration.
+log_calibration`), so the mapping layer itself never imports the viz package.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from pipeline.mapping import calibrate
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    calibrate.add_arguments(p)
+    p.add_argument("--rrd-dir", type=Path, default=None,
+                   help="also write a rerun log calibration_<participant>.rrd here")
+
+
+def run(args: argparse.Namespace) -> int:
+    maps, code, error = calibrate.write_calibration(args)
+    if args.rrd_dir is not None:
+        from pipeline.viz.calibration import log_calibration
+
+        for pid, pm in maps.items():
+            log_calibration(pm, args.rrd_dir / f"calibration_{pid}.rrd")
+    if error is not None:
+        raise error
+    return code
