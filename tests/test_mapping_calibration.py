@@ -20,7 +20,7 @@ from pipeline.mapping.config import CalibSynthConfig
 from pipeline.mapping.session import STRETCH_PROMPT, holds_from_episode
 from tests._fixtures_mapping import FAST, X_AUTHOR, person, session
 
-COMMANDS = {"calibrate": "pipeline.mapping.calibrate"}
+COMMANDS = {"calibrate": "pipeline.calibrate_cli"}  # the command (with --rrd-dir)
 
 
 @pytest.fixture(scope="module")
