@@ -58,6 +58,9 @@ DEPTH_ENCODINGS: Final[tuple[str, ...]] = ("16UC1", "32FC1")
 FRAME_ID: Final[str] = "kinect_depth"
 
 UNKNOWN: Final[int] = -1  # label / keypose of a frame without one
+LABELS: Final[tuple[int, ...]] = (0, 1)  # /hand_state/label: 0 open, 1 closed
+#: /calibration/keypose values: 0-15 hold keypose k, 16 the arm-stretch prompt (NA-PM)
+PROMPTS: Final[range] = range(0, 17)
 
 
 class EpisodeError(UserError):
@@ -173,15 +176,69 @@ class Episode:
 
 # ----------------------------------------------------------------------------- writing
 
+def check_episode(episode: Episode, where: str = "episode") -> None:
+    """Raise :class:`EpisodeError` unless ``episode`` is what a reader would accept.
+
+    The writer's side of the reader's rules: the metadata as :meth:`EpisodeMeta.from_record`
+    checks it, strictly increasing stamps, (T, 25, 3) joints without infinities, depth
+    frames of the intrinsics' size, labels in {-1, 0, 1} and prompts in -1..16, and the
+    streams the episode's kind requires.
+    """
+    meta = EpisodeMeta.from_record(episode.meta.to_record(), where)
+    n = len(episode)
+    stamps = np.asarray(episode.stamps_ns)
+    if n == 0:
+        raise EpisodeError(f"{where}: no frames")
+    if stamps.ndim != 1 or not np.issubdtype(stamps.dtype, np.integer):
+        raise EpisodeError(f"{where}: stamps_ns must be (T,) integer nanoseconds, got "
+                           f"{stamps.dtype} {stamps.shape}")
+    if (np.diff(stamps) <= 0).any():
+        i = int(np.argmax(np.diff(stamps) <= 0)) + 1
+        raise EpisodeError(f"{where}: stamps_ns go backwards or repeat at frame {i}")
+    joints = np.asarray(episode.joints)
+    if joints.shape != (n, N_JOINTS, 3):
+        raise EpisodeError(f"{where}: joints have shape {joints.shape}, expected ({n}, "
+                           f"{N_JOINTS}, 3) (Kinect v2 joints, metres)")
+    if np.isinf(joints).any():
+        raise EpisodeError(f"{where}: joints hold infinite coordinates (untracked joints "
+                           "must be NaN)")
+    if episode.depth_mm is not None:
+        intr = episode.intrinsics
+        depth = episode.depth_mm
+        if depth.dtype != np.uint16 or depth.shape != (n, intr.height, intr.width):
+            raise EpisodeError(f"{where}: depth_mm is {depth.dtype} {depth.shape}, expected "
+                               f"uint16 ({n}, {intr.height}, {intr.width}) millimetres")
+    for name, values, allowed in (("labels", episode.labels, LABELS),
+                                  ("keyposes", episode.keyposes, tuple(PROMPTS))):
+        if values is None:
+            continue
+        arr = np.asarray(values)
+        if arr.shape != (n,):
+            raise EpisodeError(f"{where}: {name} have shape {arr.shape}, expected ({n},)")
+        bad = sorted(set(arr[(arr != UNKNOWN) & ~np.isin(arr, allowed)].tolist()))
+        if bad:
+            raise EpisodeError(f"{where}: {name} value(s) {bad[:5]}; expected {UNKNOWN} "
+                               f"(none) or {allowed[0]}-{allowed[-1]}")
+    streams = {TOPIC_DEPTH: episode.depth_mm is not None, TOPIC_CAMERA_INFO:
+               episode.depth_mm is not None, TOPIC_JOINTS: True,
+               TOPIC_KEYPOSE: episode.keyposes is not None and (episode.keyposes != UNKNOWN).any()}
+    missing = [t for t in REQUIRED_TOPICS[meta.kind] if not streams[t]]
+    if missing:
+        raise EpisodeError(f"{where}: a {meta.kind!r} episode needs {', '.join(missing)}")
+
+
 def write_episode(path: str | os.PathLike[str], episode: Episode,
                   depth_encoding: str = "16UC1", chunk_size: int = 4 * 1024 * 1024) -> Path:
     """Write ``episode`` as a ROS 2 MCAP bag at ``path`` (atomically); returns the path.
 
-    ``depth_encoding`` is "16UC1" (millimetres) or "32FC1" (metres, 0 = no reading).
+    ``depth_encoding`` is "16UC1" (millimetres) or "32FC1" (metres, 0 = no reading). The
+    episode is validated first (:func:`check_episode`): an invalid one raises
+    :class:`EpisodeError` and nothing is written.
     """
     if depth_encoding not in DEPTH_ENCODINGS:
         raise ValueError(f"depth_encoding must be one of {DEPTH_ENCODINGS}")
     path = Path(path)
+    check_episode(episode, str(path))  # nothing a reader would refuse is written
     meta = episode.meta
     if meta.n_frames is None:
         meta = EpisodeMeta(**{**meta.__dict__, "n_frames": len(episode)})
@@ -356,7 +413,12 @@ class EpisodeReader:
         if topic == TOPIC_JOINTS:
             return rosmsg.stamp_ns(msg.header.stamp), self._joints(msg)
         # std_msgs/UInt8 carries no header: its log time is the frame stamp
-        return log_time, int(msg.data)
+        value = int(msg.data)
+        allowed = LABELS if topic == TOPIC_LABEL else PROMPTS
+        if value not in allowed:
+            raise EpisodeError(f"{self.path}: {topic} = {value} at t={log_time / 1e9:.6f}s; "
+                               f"expected {allowed[0]}-{allowed[-1]}")
+        return log_time, value
 
     def _depth(self, msg: Any) -> np.ndarray:
         where = f"{self.path}: {TOPIC_DEPTH}"

@@ -34,7 +34,8 @@ def write_raw_bag(path: Path, *, n: int = 4, encoding: str = "16UC1", width: int
                   height: int = 424, n_joints: int = 25, stamps: list[int] | None = None,
                   topics: tuple[str, ...] = (TOPIC_DEPTH, TOPIC_CAMERA_INFO, TOPIC_JOINTS,
                                              TOPIC_LABEL),
-                  metadata: dict[str, str] | None = None) -> Path:
+                  metadata: dict[str, str] | None = None, label: int = 1,
+                  keypose: int | None = None) -> Path:
     """A ROS 2 bag written message by message, to build malformed episodes."""
     stamps = stamps or [1_000_000_000 + i * 33_333_333 for i in range(n)]
     meta = {"format_version": FORMAT_VERSION, "participant": "x1", "episode": "e1",
@@ -55,8 +56,11 @@ def write_raw_bag(path: Path, *, n: int = 4, encoding: str = "16UC1", width: int
                 w.write_message(TOPIC_JOINTS, sch["geometry_msgs/msg/PoseArray"],
                                 {"header": hdr, "poses": poses}, log_time=ns)
             if TOPIC_LABEL in topics:
-                w.write_message(TOPIC_LABEL, sch["std_msgs/msg/UInt8"], {"data": 1},
+                w.write_message(TOPIC_LABEL, sch["std_msgs/msg/UInt8"], {"data": label},
                                 log_time=ns)
+            if keypose is not None:
+                w.write_message("/calibration/keypose", sch["std_msgs/msg/UInt8"],
+                                {"data": keypose}, log_time=ns)
             if TOPIC_DEPTH in topics:
                 data = bytes(width * height * itemsize)
                 w.write_message(TOPIC_DEPTH, sch["sensor_msgs/msg/Image"],

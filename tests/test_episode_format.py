@@ -184,3 +184,50 @@ def test_frames_stream_without_waiting_for_topics_the_file_lacks(tmp_path, episo
     assert first.label == -1
     # the first frame comes out after a couple of messages, not after the whole episode
     assert len(consumed) < 2 * 3
+
+
+@pytest.mark.parametrize(("kwargs", "match"), [
+    ({"label": 2}, r"/hand_state/label = 2 .*expected 0-1"),
+    ({"keypose": 17}, r"/calibration/keypose = 17 .*expected 0-16"),
+])
+def test_labels_and_prompts_out_of_range_are_refused_on_read(tmp_path, kwargs, match):
+    p = write_raw_bag(tmp_path / "b.mcap", **kwargs)
+    with pytest.raises(EpisodeError, match=match):
+        list(open_episode(p).frames())
+
+
+def _broken(episode, what):
+    import dataclasses
+
+    n = len(episode)
+    if what == "label":
+        labels = episode.labels.copy()
+        labels[3] = 2
+        return dataclasses.replace(episode, labels=labels), r"labels value\(s\) \[2\]"
+    if what == "prompt":
+        return (dataclasses.replace(episode, keyposes=np.full(n, 17, np.int8)),
+                r"keyposes value\(s\) \[17\]")
+    if what == "stamps":
+        stamps = episode.stamps_ns.copy()
+        stamps[5] = stamps[4]
+        return dataclasses.replace(episode, stamps_ns=stamps), "repeat at frame 5"
+    if what == "joints":
+        return dataclasses.replace(episode, joints=episode.joints[:, :20]), r"expected \(10, 25"
+    if what == "depth":
+        return (dataclasses.replace(episode, depth_mm=episode.depth_mm.astype(np.float32)),
+                "depth_mm is float32")
+    if what == "id":
+        meta = dataclasses.replace(episode.meta, participant="../x")
+        return dataclasses.replace(episode, meta=meta), "invalid participant id"
+    if what == "kind":  # a hands episode without depth
+        return dataclasses.replace(episode, depth_mm=None), "'hands' episode needs"
+    raise AssertionError(what)
+
+
+@pytest.mark.parametrize("what", ["label", "prompt", "stamps", "joints", "depth", "id", "kind"])
+def test_the_writer_refuses_what_the_reader_refuses(tmp_path, episode, what):
+    bad, match = _broken(episode, what)
+    out = tmp_path / "syn01_e1.mcap"
+    with pytest.raises(EpisodeError, match=match):
+        write_episode(out, bad)
+    assert not list(tmp_path.iterdir())  # nothing written, no temporary left

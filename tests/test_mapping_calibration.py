@@ -184,13 +184,17 @@ def test_keypose_never_prompted(tmp_path, capsys):
     _assert_user_error(code, out, "keypose(s) [7] never prompted")
 
 
-def test_unknown_prompt_value(tmp_path, capsys):
+def test_unknown_prompt_value(tmp_path):
     ep, _ = session()
     prompts = ep.keyposes.copy()
     prompts[prompts == STRETCH_PROMPT] = 40
-    code, out = _calibrate([str(_write(tmp_path, "syn01_cal1", dataclasses.replace(
-        ep, keyposes=prompts))), "--maps", str(tmp_path)], capsys)
-    _assert_user_error(code, out, "prompt value(s) [40]")
+    bad = dataclasses.replace(ep, keyposes=prompts)
+    with pytest.raises(UserError, match=r"prompt value\(s\) \[40\]"):
+        holds_from_episode(bad, FAST)
+    # nor can such a session be written: the writer checks what the reader checks
+    with pytest.raises(UserError, match=r"keyposes value\(s\) \[40\]; expected -1 .*0-16"):
+        write_episode(tmp_path / "syn01_cal1.mcap", bad)
+    assert not list(tmp_path.iterdir())
 
 
 def _csv(tmp_path, X):
