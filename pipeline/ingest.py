@@ -1,9 +1,12 @@
-"""Cut hand crops from depth episodes into frames.npy + index.parquet (paper §5.1)."""
+"""Cut hand crops from depth episodes into frames.npy + index.parquet (paper §5.1).
+
+The folder is written by :func:`pipeline.hands_dataset.write_hands` (with its info.json
+record: format, features, crop configuration, source episodes and their SHA-256).
+"""
 
 from __future__ import annotations
 
 import argparse
-import hashlib
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -13,14 +16,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from pipeline.atomic import atomic_dir, write_json
 from pipeline.episode import open_episode
 from pipeline.errors import UserError
 from pipeline.hands import CropConfig, crop_hand
+from pipeline.hands_dataset import INDEX_COLUMNS, dataset_hash, file_sha256, write_hands
 from pipeline.profiles import profile_section
-
-INDEX_COLUMNS = ("row", "participant", "episode", "frame", "time", "stamp_ns", "label", "valid",
-                 "reason", "u", "v", "hand_depth_m", "side_px", "hand_fraction")
 
 
 @dataclass
@@ -50,7 +50,8 @@ def ingest_episode(path: str | Path, cfg: CropConfig = CropConfig(),
     if not images:
         raise UserError(f"{path}: holds no depth frames")
     table = pd.DataFrame(rows, columns=INDEX_COLUMNS[1:])
-    report = {"file": str(path), "participant": reader.meta.participant,
+    report = {"file": str(path), "sha256": file_sha256(path),
+              "participant": reader.meta.participant,
               "episode": reader.meta.episode, "frames": len(images),
               "valid": int(table["valid"].sum()),
               "invalid_by_reason": table.loc[~table["valid"], "reason"].value_counts().to_dict(),
@@ -84,16 +85,13 @@ def ingest(paths: list[Path], out: Path, cfg: CropConfig = CropConfig(), salvage
     index = pd.concat([p.table for p in parts], ignore_index=True)
     index.insert(0, "row", np.arange(len(index), dtype=np.int64))
     index["label"] = index["label"].astype(np.int8)
-    digest = hashlib.sha256(frames.tobytes())
-    digest.update(pd.util.hash_pandas_object(index, index=False).to_numpy().tobytes())
+    sources = [{k: p.report[k] for k in ("participant", "episode", "file", "sha256", "frames",
+                                         "valid")} for p in parts]
     summary = {"config": cfg.to_dict(), "episodes": [p.report for p in parts],
                "frames": len(index), "valid": int(index["valid"].sum()),
-               "dataset_hash": digest.hexdigest()[:16],
+               "dataset_hash": dataset_hash(frames, index),
                "seconds": round(time.perf_counter() - t_start, 2)}
-    with atomic_dir(out) as tmp:
-        np.save(tmp / "frames.npy", frames)
-        index.to_parquet(tmp / "index.parquet", index=False)
-        write_json(tmp / "ingest.json", summary)
+    write_hands(out, frames, index, cfg.to_dict(), sources, report=summary)
     return summary
 
 

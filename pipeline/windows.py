@@ -21,18 +21,12 @@ PROTOCOLS = ("episode", "person")
 
 
 def load_hands(directory: str | Path) -> tuple[np.ndarray, pd.DataFrame]:
-    """``frames.npy`` (memory-mapped, (N, 50, 50) uint8) and ``index.parquet`` of an ingest."""
-    directory = Path(directory)
-    frames_path, index_path = directory / "frames.npy", directory / "index.parquet"
-    for p in (frames_path, index_path):
-        if not p.is_file():
-            raise UserError(f"{p}: missing; run `python -m pipeline ingest` (make ingest) first")
-    frames = np.load(frames_path, mmap_mode="r")
-    index = pd.read_parquet(index_path)
-    if len(index) != len(frames) or not (index["row"].to_numpy() == np.arange(len(index))).all():
-        raise UserError(f"{directory}: index.parquet and frames.npy disagree "
-                        f"({len(index)} rows vs {len(frames)} frames); re-run ingest")
-    return frames, index
+    """``frames.npy`` (memory-mapped, (N, 50, 50) uint8) and ``index.parquet`` of an ingest,
+    read and checked by :func:`pipeline.hands_dataset.read_hands`."""
+    from pipeline.hands_dataset import read_hands
+
+    data = read_hands(directory)
+    return data.frames, data.index
 
 
 def window_ends(index: pd.DataFrame, n: int, require_valid: bool = True,

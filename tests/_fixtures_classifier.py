@@ -8,6 +8,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from pipeline.hands import CropConfig
+from pipeline.hands_dataset import write_hands
+
 
 def blob(rng: np.random.Generator, closed: bool, noise: float) -> np.ndarray:
     """A (50, 50) {0,1} crop: a disc (closed fist) or a disc with finger bars (open hand)."""
@@ -24,7 +27,8 @@ def blob(rng: np.random.Generator, closed: bool, noise: float) -> np.ndarray:
 
 def make_hands(directory: Path, people: int = 4, episodes: int = 2, frames: int = 60,
                noise: float = 0.05, seed: int = 0, invalid_every: int = 0) -> Path:
-    """Write frames.npy + index.parquet like an ingest: labels in runs of 8-20 frames."""
+    """Write a hand dataset like an ingest (pipeline.hands_dataset.write_hands): labels in
+    runs of 8-20 frames."""
     rng = np.random.default_rng(seed)
     crops, rows = [], []
     for p in range(people):
@@ -37,16 +41,21 @@ def make_hands(directory: Path, people: int = 4, episodes: int = 2, frames: int 
                 valid = not (invalid_every and t % invalid_every == invalid_every - 1)
                 img = blob(rng, bool(label), noise) if valid else np.zeros((50, 50), np.uint8)
                 crops.append(img)
+                nan = float("nan")
                 rows.append({"participant": f"syn{p + 1:02d}", "episode": f"e{e + 1}",
                              "frame": t, "time": t / 30.0, "stamp_ns": int(t * 1e9 / 30),
                              "label": label, "valid": valid, "reason": "" if valid else "x",
+                             "u": 256.0 if valid else nan, "v": 212.0 if valid else nan,
+                             "hand_depth_m": 1.8 if valid else nan,
+                             "side_px": 33.3 if valid else nan,
                              "hand_fraction": float(img.mean())})
     index = pd.DataFrame(rows)
     index.insert(0, "row", np.arange(len(index), dtype=np.int64))
     index["label"] = index["label"].astype(np.int8)
-    directory.mkdir(parents=True, exist_ok=True)
-    np.save(directory / "frames.npy", np.stack(crops))
-    index.to_parquet(directory / "index.parquet", index=False)
+    sources = [{"participant": f"syn{p + 1:02d}", "episode": f"e{e + 1}", "file": "(fixture)",
+                "sha256": "", "frames": frames, "valid": None}
+               for p in range(people) for e in range(episodes)]
+    write_hands(directory, np.stack(crops), index, CropConfig().to_dict(), sources)
     return directory
 
 

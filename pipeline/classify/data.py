@@ -8,8 +8,6 @@ the test fold (so the CNN, LRCNs of any n and the baseline are scored on one set
 
 from __future__ import annotations
 
-import hashlib
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -18,16 +16,12 @@ import pandas as pd
 
 from pipeline import windows
 from pipeline.classify.train import WindowSet
-from pipeline.errors import UserError
+from pipeline.hands_dataset import dataset_hash, read_hands
+
+__all__ = ["COLUMNS", "HandsData", "cell_sets", "dataset_hash", "fold_ends", "load_hands",
+           "window_rows"]
 
 COLUMNS = ("row", "participant", "episode", "frame", "time", "label", "valid", "hand_fraction")
-
-
-def dataset_hash(frames: np.ndarray, index: pd.DataFrame) -> str:
-    """The ingest's hash of a hand dataset (same recipe as ``ingest.json``'s dataset_hash)."""
-    digest = hashlib.sha256(np.ascontiguousarray(frames).tobytes())
-    digest.update(pd.util.hash_pandas_object(index, index=False).to_numpy().tobytes())
-    return digest.hexdigest()[:16]
 
 
 @dataclass
@@ -37,7 +31,7 @@ class HandsData:
     frames: np.ndarray
     index: pd.DataFrame
     hash: str
-    crop: dict | None = None  # the ingest's crop configuration (ingest.json), if recorded
+    crop: dict | None = None  # the crop configuration (info.json), if recorded
     _ends: dict[int, np.ndarray] = field(default_factory=dict, repr=False)
 
     def ends(self, n: int) -> np.ndarray:
@@ -48,25 +42,10 @@ class HandsData:
 
 
 def load_hands(directory: str | Path) -> HandsData:
-    """Read ``frames.npy`` + ``index.parquet`` of an ingest; a missing/odd one is a UserError."""
-    frames, index = windows.load_hands(directory)
-    missing = [c for c in COLUMNS if c not in index.columns]
-    if missing:
-        raise UserError(f"{Path(directory) / 'index.parquet'}: lacks columns {missing}; re-run "
-                        "ingest")
-    if frames.ndim != 3 or frames.shape[1:] != (50, 50):
-        raise UserError(f"{Path(directory) / 'frames.npy'}: shape {frames.shape}; expected "
-                        "(N, 50, 50)")
-    h = dataset_hash(frames, index)
-    crop = None
-    summary = Path(directory) / "ingest.json"
-    if summary.is_file():
-        try:
-            crop = json.loads(summary.read_text()).get("config")
-        except (json.JSONDecodeError, UnicodeDecodeError):
-            raise UserError(f"{summary}: not valid JSON; re-run ingest") from None
-    return HandsData(np.array(frames, dtype=np.uint8),  # in memory: workers get a copy
-                     index[list(COLUMNS)].reset_index(drop=True), h, crop)
+    """Read a hand dataset (:func:`pipeline.hands_dataset.read_hands`) into memory."""
+    ds = read_hands(directory)
+    return HandsData(np.array(ds.frames, dtype=np.uint8),  # in memory: workers get a copy
+                     ds.index[list(COLUMNS)].reset_index(drop=True), ds.hash, ds.crop)
 
 
 def window_rows(ends: np.ndarray, n: int) -> np.ndarray:
