@@ -1,16 +1,6 @@
-"""The one exception type that means "the user gave us bad input".
+"""The user-error contract, re-exported from :mod:`study.errors` (the layer below pipeline and
+analysis), so every stage raises and catches the one class."""
 
-Every CLI catches :class:`UserError`, prints its message as one line on stderr and exits
-with code 2. Anything else is a bug and keeps its traceback.
-"""
+from study.errors import EXIT_USER_ERROR, UserError
 
-from __future__ import annotations
-
-EXIT_USER_ERROR = 2
-
-
-class UserError(Exception):
-    """Bad input from the user: a file, an argument or a recording that cannot be used.
-
-    The message must say what is wrong, where, and what was expected, on one line.
-    """
+__all__ = ["EXIT_USER_ERROR", "UserError"]

@@ -25,6 +25,8 @@ class LazyDepth:
     of another size raises :class:`ImportFailure` when it is reached.
     """
 
+    dtype = np.dtype(np.uint16)  # what decode returns; the writer's checks read it
+
     def __init__(self, items: Sequence[Any], decode: Callable[[Any], np.ndarray], where: str,
                  ahead: int = 6):
         if not items:

@@ -1,8 +1,9 @@
 """The project's own classifier, pose maps and workspace, loaded and checked for the loop.
 
 Everything that would make the loop silently wrong is refused here with one line:
-a classifier whose window length or crop does not match the loop's configuration, a map
-whose calibration QA rejected it (unless forced), a map without the requested NA-PM.
+a classifier whose window length or crop does not match the loop's configuration (checked by
+:mod:`pipeline.classify.deploy`), a map whose calibration QA rejected it (unless forced), a
+map without the requested NA-PM.
 """
 
 from __future__ import annotations
@@ -16,49 +17,18 @@ import numpy as np
 
 from pipeline.errors import UserError
 from pipeline.teleop.config import TeleopConfig
-from pipeline.teleop.loop import ArmMapping
+from pipeline.teleop.control import ArmMapping
 from pipeline.teleop.workspace import GridClamp
-
-MAPPINGS = ("tps", "napm")
-
-
-def check_classifier(meta: dict[str, Any], n: int, cfg: TeleopConfig, where: str) -> None:
-    """Refuse a model whose window or crop differs from the loop's (see the module doc).
-
-    meta: the model's JSON side; n: its window length (frames).
-    """
-    from pipeline.classify.models import CROP
-
-    if cfg.window is not None and n != cfg.window:
-        raise UserError(f"{where}: classifier window is n = {n} frames, but the teleop "
-                        f"configuration requires n = {cfg.window}; expected a model trained on "
-                        f"{cfg.window}-frame windows (or set teleop.window to null)")
-    if cfg.crop.size != CROP:
-        raise UserError(f"{where}: classifier reads {CROP}x{CROP} crops, but the teleop "
-                        f"configuration cuts {cfg.crop.size}x{cfg.crop.size}; expected "
-                        f"teleop.crop.size = {CROP}")
-    trained = meta.get("crop")  # crop configuration of the training crops, when recorded
-    if isinstance(trained, dict):
-        mine = cfg.crop.to_dict()
-        diff = {k: (trained[k], mine[k]) for k in mine if k in trained and trained[k] != mine[k]}
-        if diff:
-            what = ", ".join(f"{k} {a!r} (model) vs {b!r} (teleop)" for k, (a, b) in diff.items())
-            raise UserError(f"{where}: classifier was trained on crops cut differently: {what}; "
-                            "expected the same crop configuration as the training data")
+from study.vocabulary import TPS_PM, mapping_name
 
 
-def load_classifier(path: str | os.PathLike[str], cfg: TeleopConfig) -> Any:
-    """A :class:`pipeline.classify.StreamingClassifier` for the model at ``path``, checked."""
-    import torch
+def load_streaming_classifier(path: str | os.PathLike[str], cfg: TeleopConfig) -> Any:
+    """A :class:`pipeline.classify.StreamingClassifier` for the model at ``path``, checked
+    against the loop's crop and window (:func:`pipeline.classify.deploy.load_classifier`)."""
+    from pipeline.classify import StreamingClassifier
+    from pipeline.classify.deploy import load_classifier
 
-    from pipeline.classify import StreamingClassifier, load_model
-    from pipeline.classify.modelfile import read_meta
-
-    torch.set_num_threads(cfg.torch_threads)
-    meta = read_meta(path)
-    model = load_model(path)
-    check_classifier(meta, int(model.config.n), cfg, str(path))
-    return StreamingClassifier(model)
+    return StreamingClassifier(load_classifier(path, cfg.crop, cfg.window, cfg.torch_threads))
 
 
 @dataclass
@@ -75,7 +45,8 @@ class LoadedMap:
 
 def load_mapping(path: str | os.PathLike[str], which: str, force: bool = False,
                  profile: str = "quick") -> LoadedMap:
-    """TPS-PM (``which="tps"``) or NA-PM (``"napm"``) of the map file at ``path``.
+    """TPS-PM or NA-PM (``which``, any spelling of :func:`study.vocabulary.mapping_name`) of
+    the map file at ``path``.
 
     A map whose QA rejected it is refused unless ``force``. The workspace for clamping is the
     one bounded by the map's robot keyposes, of the shape stored with the map (else the
@@ -84,8 +55,7 @@ def load_mapping(path: str | os.PathLike[str], which: str, force: bool = False,
     from pipeline.mapping.config import load_config
     from pipeline.mapping.mapfile import load_map
 
-    if which not in MAPPINGS:
-        raise UserError(f"unknown mapping {which!r}: expected one of {', '.join(MAPPINGS)}")
+    which = mapping_name(which)
     path = Path(path)
     pm = load_map(path)
     reasons = [str(r.get("message", r)) if isinstance(r, dict) else str(r)
@@ -94,7 +64,7 @@ def load_mapping(path: str | os.PathLike[str], which: str, force: bool = False,
         why = "; ".join(reasons[:3]) or "no reason recorded"
         raise UserError(f"{path}: calibration QA rejected this map ({why}); expected an "
                         "accepted map: recalibrate, or pass --force to drive with it anyway")
-    mapping: ArmMapping = pm if which == "tps" else pm.napm_map()
+    mapping: ArmMapping = pm if which == TPS_PM else pm.napm_map()
     mcfg = load_config(profile)
     shape = str(pm.extra.get("workspace_shape", mcfg.workspace_shape))  # as the map was fitted
     ws = robot_workspace(pm.robot_keyposes, shape, mcfg.workspace_spacing_m)
