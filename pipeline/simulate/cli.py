@@ -60,6 +60,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     t.add_argument("--json", type=Path, default=None, help="write the attempt record as JSON")
     s = sub.add_parser("scene", help="validate a task-scene file and list its targets")
     s.add_argument("file", type=Path, nargs="?", default=None, help="scene JSON (default: study)")
+    s.add_argument("--physics", action="store_true",
+                   help="also build every task's MuJoCo scene (overlaps, reach, URDF)")
+    s.add_argument("--urdf", type=Path, default=None,
+                   help="robot URDF of the physics scene (default pipeline/robot/vp6242.urdf)")
 
 
 def _config(args: argparse.Namespace) -> Any:
@@ -264,6 +268,10 @@ def _scene(args: argparse.Namespace) -> int:
     scene = load_scene(args.file)
     for name, p in scene.targets().items():
         print(f"{name}: {np.round(p, 4).tolist()}")
+    if args.physics or args.urdf is not None:
+        from pipeline.simulate.physics.check import check_physics_scene
+
+        check_physics_scene(scene, args.urdf)
     print(f"scene ok: {scene.source}", file=sys.stderr)
     return 0
 

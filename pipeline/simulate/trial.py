@@ -26,8 +26,10 @@ import numpy as np
 from pipeline.simulate.gripper import HandStateSource, shift_at
 from pipeline.simulate.motor import Belief, HandMap, fitts_duration, hand_path
 from pipeline.simulate.participant import SimParticipant
+from pipeline.simulate.physics.config import MujocoConfig
+from pipeline.simulate.physics.select import make_world
 from pipeline.simulate.scene import Scene
-from pipeline.simulate.tasks import TaskSpec, judge, new_world, on_place, place_point
+from pipeline.simulate.tasks import TaskSpec, judge, on_place, place_point
 from pipeline.simulate.world import FINGERTIP_BELOW_TCP_M, STROKE_M, PhysicsConfig, World
 
 #: per-frame log columns of an attempt (see :class:`AttemptResult`)
@@ -60,6 +62,9 @@ class TrialConfig:
     min_move_m: float = 0.002  # a (sub-)movement shorter than this is not an atomic movement
     grab_tries: int = 4  # grasps tried before the participant re-plans the whole step
     keep_log: bool = True  # keep the per-frame log (for rerun and the Likert measures)
+    # the task world: "physics" (MuJoCo, pipeline.simulate.physics) or "rules" (world.py)
+    world: str = "rules"
+    mujoco: MujocoConfig = field(default_factory=MujocoConfig)
 
 
 @dataclass
@@ -125,8 +130,9 @@ class AttemptRunner:
         self.task, self.scene, self.p, self.m = task, scene, participant, mapping
         self.hands, self.shift, self.rng, self.cfg = hands, shift, rng, cfg
         self.practice_s, self.plan_factor, self.attempt = practice_s, plan_factor, attempt
-        self.world: World = new_world(task, scene, rng=np.random.default_rng(rng.integers(2**32)),
-                                      cfg=physics)
+        self.world: World = make_world(task, scene, cfg.world, physics, cfg.mujoco,
+                                       np.random.default_rng(rng.integers(2**32)), cfg.fps,
+                                       keep_frames=False)
         self.filter = OneEuroFilter(teleop.one_euro)
         self.safety = SafetyGate(mapping.clamp, teleop.safety)
         self.debouncer = GripperDebouncer(teleop.gripper)

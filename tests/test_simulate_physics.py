@@ -1,0 +1,136 @@
+"""The MuJoCo task world: built from the URDF, outcomes read from the physics state, bad input."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import mujoco
+import numpy as np
+import pytest
+from _fixtures_simulate import run_cli
+
+from pipeline.errors import UserError
+from pipeline.robot.kinematics import URDF_PATH
+from pipeline.simulate.physics.mjcf import read_urdf
+from pipeline.simulate.physics.world import PhysicsWorld
+from pipeline.simulate.scene import Region, load_scene
+from pipeline.simulate.tasks import TASKS, initial_cubes
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return load_scene()
+
+
+def _go(w: PhysicsWorld, p: np.ndarray, n: int, close: bool) -> None:
+    for _ in range(n):
+        w.step(np.asarray(p, dtype=float), close)
+
+
+def _carry(w: PhysicsWorld, cube: str, dest: np.ndarray) -> None:
+    """Scripted pick-and-place: above, down, close, lift, over, down, open, up."""
+    c = w.cubes[cube].pos.copy()
+    _go(w, c + [0, 0, 0.09], 60, False)
+    _go(w, c, 45, False)
+    _go(w, c, 40, True)
+    _go(w, c + [0, 0, 0.1], 30, True)
+    _go(w, dest + [0, 0, 0.1], 40, True)
+    _go(w, dest, 30, True)
+    _go(w, dest, 30, False)
+    _go(w, dest + [0, 0, 0.1], 30, False)
+
+
+def test_model_has_the_urdf_joints_and_limits(scene):
+    w = PhysicsWorld(scene, None, initial_cubes(TASKS[1], scene))
+    chain, tail = read_urdf(URDF_PATH)
+    assert tail == pytest.approx(0.150)
+    for j in chain:
+        jid = mujoco.mj_name2id(w.m, mujoco.mjtObj.mjOBJ_JOINT, j.name)
+        assert np.allclose(w.m.jnt_range[jid], [j.lower, j.upper])
+        assert np.allclose(w.m.jnt_axis[jid], j.axis)
+    # the TCP site sits where the URDF's forward kinematics puts it
+    q = w.joints()
+    assert np.allclose(w.tcp, w.robot.fk(q)[:3, 3], atol=1e-6)
+    assert np.allclose(w.tcp, scene.home, atol=1e-6)
+
+
+def test_pick_and_place_outcome_is_read_from_physics(scene):
+    w = PhysicsWorld(scene, None, initial_cubes(TASKS[1], scene))
+    c = w.cubes["c1"].pos.copy()
+    _go(w, c + [0, 0, 0.09], 60, False)
+    _go(w, c, 45, False)
+    _go(w, c, 40, True)
+    assert w.held == "c1" and w.closed and w.gap <= scene.cube_size
+    _go(w, c + [0, 0, 0.1], 30, True)
+    assert w.cubes["c1"].pos[2] > c[2] + 0.08  # lifted by friction alone
+    assert w.cubes["c1"].support == "gripper"
+    a = scene.region_point("A") + [0, 0, 0.004]
+    _go(w, a + [0, 0, 0.1], 40, True)
+    _go(w, a, 30, True)
+    _go(w, a, 30, False)
+    _go(w, a + [0, 0, 0.1], 30, False)
+    assert w.held is None and w.cubes["c1"].support == "table"
+    assert w.in_region("c1", "A") and not w.in_region("c1", "B")
+    assert w.failure is None
+    kinds = [e.kind for e in w.events]
+    assert "grasp" in kinds and "release" in kinds and "contact" in kinds
+
+
+def test_stacking_is_detected_from_contacts(scene):
+    w = PhysicsWorld(scene, None, initial_cubes(TASKS[4], scene))
+    _carry(w, "c1", scene.region_point("A") + [0, 0, 0.004])
+    top = w.cubes["c1"].pos + [0, 0, scene.cube_size + 0.004]
+    _carry(w, "c2", top)
+    assert w.cubes["c2"].support == "cube:c1"
+    assert w.failure is None
+
+
+def test_pushing_the_platform_displaces_it(scene):
+    w = PhysicsWorld(scene, "platform", initial_cubes(TASKS[5], scene))
+    xy = scene.platform_xy
+    side = np.array([xy[0] - 0.12, xy[1], 0.03])
+    _go(w, side, 40, True)
+    _go(w, side + [0.1, 0, 0], 60, True)  # drive the closed gripper through its wall
+    assert w.failure == "platform_displaced"
+
+
+def test_a_cube_put_outside_the_workspace_fails(scene):
+    w = PhysicsWorld(scene, None, initial_cubes(TASKS[1], scene))
+    out = np.array([0.40, -0.06, 0.004])  # beyond the lower keypose ring, still on the table
+    assert not scene.inside_workspace(out[:2])[0]
+    _carry(w, "c1", out)
+    assert w.failure == "cube_outside_workspace"
+
+
+def test_same_commands_same_state(scene):
+    runs = []
+    for _ in range(2):
+        w = PhysicsWorld(scene, None, initial_cubes(TASKS[1], scene))
+        _carry(w, "c1", scene.region_point("C"))
+        runs.append(w.cubes["c1"].pos.copy())
+    assert np.array_equal(runs[0], runs[1])
+
+
+def test_interpenetrating_objects_are_refused(scene):
+    cubes = {"c1": (np.array([0.2, 0.0, 0.0]), "table"),
+             "c2": (np.array([0.22, 0.0, 0.0]), "table")}
+    with pytest.raises(UserError, match="interpenetrate"):
+        PhysicsWorld(scene, None, cubes)
+
+
+def test_a_platform_out_of_reach_is_refused(scene):
+    far = dict(scene.regions)
+    far["D"] = Region("D", (0.9, 0.0), "circle", 0.1)
+    sc = dataclasses.replace(scene, regions=far)
+    with pytest.raises(UserError, match="cannot reach"):
+        PhysicsWorld(sc, "platform", {"c2": (scene.region_point("B"), "table")})
+
+
+def test_urdf_without_the_joints_is_one_line_exit_2(tmp_path):
+    bad = tmp_path / "bad.urdf"
+    bad.write_text(URDF_PATH.read_text().replace('name="joint5"', 'name="wrist"'))
+    r = run_cli("simulate", "scene", "--urdf", str(bad))
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "joint5" in lines[0]
+    assert "Traceback" not in r.stderr
