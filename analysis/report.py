@@ -210,6 +210,7 @@ class Inputs:
         self.likert = _load_json(st / "likert.json")
         self.paper = _load_json(st / "paper.json")
         self.config = _load_json(st / "config.json")
+        self.models = _load_json(st / "models.json")  # mixed/ordinal models (analysis.models)
         self.outcomes = (pd.read_csv(st / "outcomes.csv") if (st / "outcomes.csv").is_file()
                          else None)
         self.figures = _load_json(reports / "figures" / "study_figures.json")
@@ -381,6 +382,10 @@ def stats_section(inp: Inputs) -> Section:
         sec.blocks.append(table(pw_rows, f"{label} participants: power analysis",
                                 f"two-sided alpha = {pw['alpha']}"))
         sec.blocks.extend(_likert_blocks(inp.likert.get(source, {}), label))
+        from analysis.models import report_tables
+
+        for title, df, caption in report_tables((inp.models or {}).get(source), label):
+            sec.blocks.append(table(df, title, caption))
     return sec
 
 

@@ -483,8 +483,14 @@ def compute(real: list[Participant], simulated: list[Participant],
                                     "only), and none were invented")
     paper = (paper_section(outs["real"], ref, cfg) if real else
              {"status": "missing", "reason": "no real participants found"})
+    from analysis.models import models_section  # mixed and ordinal models (models.json)
+
+    lk = likert_frame(real + simulated)
+    models = models_section(outs, {s: lk[lk["source"] == s] if "source" in lk else lk.iloc[:0]
+                                   for s in cohorts})
     return {
         "summary": summary, "paired": paired, "likert": likert, "paper": paper,
+        "models": models,
         "config": {**dataclasses.asdict(cfg),
                    "inputs": {s: _digest(ps) for s, ps in cohorts.items()}},
         "participants": {s: cohort_info(ps) for s, ps in cohorts.items()},
@@ -498,7 +504,7 @@ def write(results: dict[str, Any], out_dir: Path) -> list[Path]:
     """Write the JSON files and outcomes.csv atomically; return their paths."""
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []
-    for stem in ("participants", "summary", "paired", "likert", "paper", "config"):
+    for stem in ("participants", "summary", "paired", "likert", "paper", "config", "models"):
         path = out_dir / f"{stem}.json"
         write_json(path, results[stem])
         paths.append(path)
