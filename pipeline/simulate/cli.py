@@ -58,6 +58,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="seconds of prior use of the mapping (default: the playground time)")
     t.add_argument("--rrd", type=Path, default=None, help="write a rerun log of the attempt")
     t.add_argument("--json", type=Path, default=None, help="write the attempt record as JSON")
+    f = sub.add_parser("fit", help="fit the participant model on one mapping's paper timings, "
+                       "predict the other's (reports/simulation/fit.json)")
+    _common(f)
+    f.add_argument("--real", type=Path, default=Path("dataset/participants"),
+                   help="the paper's participants (default dataset/participants)")
+    f.add_argument("--out", type=Path, default=DEFAULT_REPORTS,
+                   help=f"reports folder (default {DEFAULT_REPORTS})")
     s = sub.add_parser("scene", help="validate a task-scene file and list its targets")
     s.add_argument("file", type=Path, nargs="?", default=None, help="scene JSON (default: study)")
     s.add_argument("--physics", action="store_true",
@@ -276,6 +283,20 @@ def _scene(args: argparse.Namespace) -> int:
     return 0
 
 
+def _fit(args: argparse.Namespace) -> int:
+    from pipeline.simulate.fit import run_fit, write_fit
+    from pipeline.simulate.scene import load_scene
+
+    cfg = _config(args)
+    fc = dataclasses.replace(cfg.fit, jobs=cfg.jobs) if args.jobs is not None else cfg.fit
+    doc = run_fit(cfg, fc, args.real, load_scene(args.scene), args.profile)
+    for path in write_fit(doc, args.out):
+        print(f"wrote {path}")
+    print(f"out of sample: TPS-PM from NA-PM {doc['oos_hits_tps_from_na']}/5, NA-PM from "
+          f"TPS-PM {doc['oos_hits_na_from_tps']}/5")
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
-    return {"cohort": _cohort, "power": _power, "trial": _trial, "scene": _scene}[args.action](
-        args)
+    return {"cohort": _cohort, "power": _power, "trial": _trial, "scene": _scene,
+            "fit": _fit}[args.action](args)

@@ -8,6 +8,7 @@ from typing import Any
 
 from pipeline.errors import UserError
 from pipeline.profiles import build_config, profile_section
+from pipeline.simulate.fit import FitConfig
 from pipeline.simulate.likert import LikertConfig
 from pipeline.simulate.trial import TrialConfig
 from pipeline.simulate.world import PhysicsConfig
@@ -36,6 +37,7 @@ class SimulateConfig:
     trial: TrialConfig = field(default_factory=TrialConfig)
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)
     likert: LikertConfig = field(default_factory=LikertConfig)
+    fit: FitConfig = field(default_factory=FitConfig)  # `simulate fit` (pipeline/simulate/fit.py)
 
     def __post_init__(self) -> None:
         if self.n_participants < 1 or self.power_pool < 2 or self.bank_frames < 150:

@@ -1,0 +1,387 @@
+"""Fit the participant model on one mapping's timings of the paper, predict the other's.
+
+**Data.** The paper's participants p1-p5 (``dataset/participants``): per task and mapping the
+median of the timed successes divided by the task's minimal atomic movements (the Table 4
+row printed as "mean/atm" is median/atm, docs/study.md), and the failed attempts.
+
+**Free parameters** θ, multipliers of every simulated participant's traits
+(:class:`~pipeline.simulate.participant.MotorTraits`), so the spread between people stays
+the generator's:
+
+- ``time``: movement time and pauses (Fitts intercept and slope, planning, reaction,
+  checking, gripper check);
+- ``noise``: motor and perceptual noise (signal-dependent noise, judging the gripper);
+- ``tol``: correction behaviour (the tolerance the participant insists on before acting);
+- ``affine``: how far the internal model starts from the exact map (1 - alpha0, so 0 is
+  an exact model from the start and 1 the generator's affine guess); with ``learn``: the
+  learning time constant. NA-PM is affine inside the workspace, so these two do not act on
+  NA-PM and are fixed at 1 when fitting it (the prediction of TPS-PM then carries the
+  model's own assumption); they are fitted when fitting TPS-PM (the data decide the
+  TPS-PM penalty).
+
+**Method** (simulation-based synthetic likelihood, Wood 2010, on a grid): for each θ of the
+grid, a pool of ``pool`` simulated participants runs the fitted mapping's session (ideal
+hand-state source, no classifier errors; the profile's task world); ``cohorts`` cohorts of 5
+are resampled from the pool; per task the mean and std of the cohort's median/atm give a
+Gaussian likelihood of the paper's five values. The grid point of highest log likelihood is
+θ̂ (no hand-tuning). **Prediction**: the same pool at θ̂ runs the other mapping; per task
+the 2.5-97.5 % interval of the cohorts' median/atm; a hit is the paper's value inside the
+interval with the interval within ±30 % of it (``lo >= 0.7 y`` and ``hi <= 1.3 y``).
+
+**What the model says** (fit on NA-PM): the paired power per task for the paper's design
+(participants for 80 % power from the pool's d_z, noncentral t) and the effect of the
+per-user TPS on the boundary targets (task 5, region D) versus the central ones (tasks 1, 2,
+4), as TPS-PM minus NA-PM in s per atomic movement.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Final
+
+import numpy as np
+import pandas as pd
+
+from pipeline.errors import UserError
+
+if TYPE_CHECKING:
+    from pipeline.simulate.config import SimulateConfig
+
+COHORT_N: Final[int] = 5  # the paper's participants
+ATM: Final[dict[int, int]] = {1: 4, 2: 12, 3: 8, 4: 8, 5: 8}  # paper §7.2
+TASK_IDS: Final[tuple[int, ...]] = (1, 2, 3, 4, 5)
+PARAMS: Final[tuple[str, ...]] = ("time", "noise", "tol", "affine", "learn")
+CENTRAL_TASKS: Final[tuple[int, ...]] = (1, 2, 4)
+BOUNDARY_TASK: Final[int] = 5
+
+
+@dataclass(frozen=True)
+class FitConfig:
+    """The ``simulate.fit`` profile section."""
+
+    pool: int = 5  # simulated participants per grid point (the same people at every point)
+    cohorts: int = 400  # resampled cohorts of 5 per grid point
+    seed: int = 7  # pool bodies: sample_participants(pool, seed, prefix="fit")
+    time: tuple[float, ...] = (0.3, 0.4, 0.5, 0.6)  # grid of each multiplier
+    noise: tuple[float, ...] = (0.7,)
+    tol: tuple[float, ...] = (1.0,)
+    affine: tuple[float, ...] = (0.0, 1.0)  # only for the TPS-PM fit (see the docstring)
+    learn: tuple[float, ...] = (1.0,)
+    hit_band: float = 0.30  # an interval wider than +-30 % of the paper's value is no hit
+    jobs: int = 2
+
+
+def paper_targets(root: Path) -> dict[str, Any]:
+    """Per mapping: median/atm (5,) per task, failed attempts (5,), attempts (5,)."""
+    from analysis.participants import load_root, trials_frame
+    from analysis.stats import outcomes
+
+    people = load_root(root, source="real")
+    if not people:
+        raise UserError(f"simulate fit: no paper participants under {root}; expected "
+                        "dataset/participants/p1..p5 (docs/study.md)")
+    tr = trials_frame(people)
+    out = outcomes(tr)
+    res: dict[str, Any] = {"participants": [p.id for p in people]}
+    for m in ("NA-PM", "TPS-PM"):
+        o = out[out["mapping"] == m]
+        med = [float(o[o["task"] == t]["duration_s"].median()) / ATM[t] for t in TASK_IDS]
+        t_m = tr[tr["mapping"] == m]
+        fails = [int((t_m[t_m["task"] == t]["outcome"] == "fail").sum()) for t in TASK_IDS]
+        res[m] = {"median_per_atm": med, "failures": fails,
+                  "attempts": [int((t_m["task"] == t).sum()) for t in TASK_IDS]}
+    return res
+
+
+def scale_traits(sp: Any, theta: dict[str, float]) -> Any:
+    """The participant with its traits multiplied by θ (see the module docstring)."""
+    t = sp.traits
+    k = theta["time"]
+    new = dataclasses.replace(
+        t, fitts_a=t.fitts_a * k, fitts_b=t.fitts_b * k, plan_s=t.plan_s * k,
+        react_s=t.react_s * k, check_s=t.check_s * k, grip_check_s=t.grip_check_s * k,
+        sdn=t.sdn * theta["noise"], perceive_m=t.perceive_m * theta["noise"],
+        tol_scale=t.tol_scale * theta["tol"],
+        alpha0=1.0 - (1.0 - t.alpha0) * theta["affine"],
+        learn_tau_s=t.learn_tau_s * theta["learn"])
+    return dataclasses.replace(sp, traits=new)
+
+
+def _calibrate(args: tuple[Any, str]) -> Any:
+    """The participant's accepted pose map, None if the QA accepted none (then left out)."""
+    from pipeline.simulate.cohort import calibrate
+
+    try:
+        # as its map-file dict: a pickled PoseMap's TPS predicts wrongly after unpickling
+        return calibrate(args[0], args[1])[0].to_dict()
+    except UserError:
+        return None
+
+
+def _session(args: tuple[Any, Any, dict[str, float], str, SimulateConfig, Any, str]
+             ) -> dict[str, Any]:
+    """One participant's session of ``mapping`` at θ: per task duration (NaN: 3 failures),
+    failed attempts."""
+    from pipeline.mapping.mapfile import map_from_dict
+    from pipeline.simulate.cohort import _workspace, attempt_rng, plan_factor
+    from pipeline.simulate.gripper import IdealHandState, closure_shift
+    from pipeline.simulate.maps import MAPPINGS, from_pose_map
+    from pipeline.simulate.tasks import MAX_ATTEMPTS, TASKS
+    from pipeline.simulate.trial import AttemptRunner
+    from pipeline.teleop.config import load_config as teleop_config
+
+    sp, pm_doc, theta, mapping, cfg, scene, profile = args
+    pm = map_from_dict(pm_doc, sp.pid)
+    ws, clamp = _workspace(profile)
+    spt = scale_traits(sp, theta)
+    m = from_pose_map(pm, mapping, spt, ws, clamp)
+    tcfg = teleop_config(profile)
+    trial = dataclasses.replace(cfg.trial, keep_log=False)
+    practice, dur, fails = cfg.playground_s, [], []
+    for done, (number, task) in enumerate(TASKS.items()):
+        d, f = math.nan, 0
+        for attempt in range(1, MAX_ATTEMPTS + 1):
+            rng = attempt_rng(cfg, sp, MAPPINGS.index(mapping), number, attempt)
+            hands = IdealHandState(int(round(sp.person.closing_frames)))
+            r = AttemptRunner(task, scene, spt, m, hands, closure_shift(sp.person), rng, tcfg,
+                              trial, cfg.physics, practice, plan_factor(done, cfg),
+                              attempt).run()
+            practice += r.duration_s
+            if r.outcome == "success":
+                d = r.duration_s
+                break
+            f += 1
+        dur.append(d)
+        fails.append(f)
+    return {"id": sp.pid, "duration_s": dur, "failures": fails}
+
+
+@dataclass
+class Pool:
+    """The fit's simulated participants with their accepted calibrations, and the workers."""
+
+    people: list[Any]
+    maps: list[Any]
+    cfg: SimulateConfig
+    scene: Any
+    profile: str
+    executor: ProcessPoolExecutor | None
+
+    def run(self, theta: dict[str, float], mapping: str) -> list[dict[str, Any]]:
+        """Every participant's session of ``mapping`` at θ."""
+        args = [(sp, pm, theta, mapping, self.cfg, self.scene, self.profile)
+                for sp, pm in zip(self.people, self.maps, strict=True)]
+        if self.executor is not None:
+            return list(self.executor.map(_session, args))
+        return [_session(a) for a in args]
+
+
+def cohort_medians(sessions: list[dict[str, Any]], n_cohorts: int,
+                   rng: np.random.Generator) -> np.ndarray:
+    """(n_cohorts, 5) median/atm per task of cohorts of 5 resampled from the pool (NaN where
+    all five failed a task)."""
+    D = np.array([s["duration_s"] for s in sessions], dtype=float)  # (pool, 5)
+    idx = rng.integers(0, len(D), (n_cohorts, COHORT_N))
+    with np.errstate(all="ignore"):
+        import warnings
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            med = np.nanmedian(D[idx], axis=1)
+    return med / np.array([ATM[t] for t in TASK_IDS])
+
+
+def synthetic_loglik(y: np.ndarray, sims: np.ndarray) -> float:
+    """Gaussian synthetic log likelihood of the five values ``y`` under simulated (k, 5)."""
+    mu = np.nanmean(sims, axis=0)
+    sd = np.maximum(np.nanstd(sims, axis=0, ddof=1), 0.05 * np.abs(mu) + 1e-3)
+    if not np.all(np.isfinite(mu)):
+        return -math.inf
+    return float(np.sum(-0.5 * ((y - mu) / sd) ** 2 - np.log(sd)))
+
+
+def interval_cells(y: np.ndarray, sims: np.ndarray, band: float) -> list[dict[str, Any]]:
+    """Per task: paper value, simulated median and 95 % interval, width, hit."""
+    cells = []
+    for i, t in enumerate(TASK_IDS):
+        col = sims[:, i][np.isfinite(sims[:, i])]
+        lo, mid, hi = (np.percentile(col, [2.5, 50, 97.5]) if len(col) else (np.nan,) * 3)
+        inside = bool(lo <= y[i] <= hi)
+        narrow = bool(lo >= (1 - band) * y[i] and hi <= (1 + band) * y[i])
+        cells.append({"task": t, "paper": float(y[i]), "sim_median": float(mid),
+                      "lo95": float(lo), "hi95": float(hi),
+                      "half_width_rel": float((hi - lo) / 2 / y[i]),
+                      "inside": inside, "within_band": narrow, "hit": inside and narrow})
+    return cells
+
+
+def _grid(fc: FitConfig, mapping: str) -> list[dict[str, float]]:
+    axes = {"time": fc.time, "noise": fc.noise, "tol": fc.tol,
+            "affine": fc.affine if mapping == "TPS-PM" else (1.0,),
+            "learn": fc.learn if mapping == "TPS-PM" else (1.0,)}
+    return [dict(zip(PARAMS, v, strict=True))
+            for v in itertools.product(*(axes[p] for p in PARAMS))]
+
+
+def fit_and_predict(fit_mapping: str, targets: dict[str, Any], pool: Pool, fc: FitConfig
+                    ) -> dict[str, Any]:
+    """Grid fit on ``fit_mapping``'s paper values, prediction of the other mapping."""
+    other = "TPS-PM" if fit_mapping == "NA-PM" else "NA-PM"
+    y = np.array(targets[fit_mapping]["median_per_atm"])
+    grid = []
+    best: tuple[float, dict[str, float], list[dict[str, Any]]] | None = None
+    for theta in _grid(fc, fit_mapping):
+        sess = pool.run(theta, fit_mapping)
+        sims = cohort_medians(sess, fc.cohorts, np.random.default_rng(fc.seed))
+        ll = synthetic_loglik(y, sims)
+        grid.append({**theta, "loglik": ll,
+                     "sim_mean": np.nanmean(sims, axis=0).round(4).tolist()})
+        if best is None or ll > best[0]:
+            best = (ll, theta, sess)
+    assert best is not None
+    ll, theta, fit_sess = best
+    pred_sess = pool.run(theta, other)
+    rng = np.random.default_rng(fc.seed + 1)
+    y_o = np.array(targets[other]["median_per_atm"])
+    pred = interval_cells(y_o, cohort_medians(pred_sess, fc.cohorts, rng), fc.hit_band)
+    fitted = interval_cells(y, cohort_medians(fit_sess, fc.cohorts, rng), fc.hit_band)
+    fails, n_att = {}, {}
+    for m, ses in ((fit_mapping, fit_sess), (other, pred_sess)):
+        fails[m] = sum(sum(s["failures"]) for s in ses)
+        n_att[m] = fails[m] + sum(int(np.isfinite(d)) for s in ses for d in s["duration_s"])
+    pred_fail = [float(np.mean([s["failures"][i] for s in pred_sess])) * COHORT_N
+                 for i in range(len(TASK_IDS))]
+    return {"fit_on": fit_mapping, "predict": other, "theta": theta, "loglik": ll,
+            "grid": grid, "fitted": fitted, "predicted": pred,
+            "hits": int(sum(c["hit"] for c in pred)),
+            "predicted_failures_per_5": pred_fail,
+            "paper_failures": targets[other]["failures"],
+            "failed_attempt_fraction": {m: fails[m] / max(n_att[m], 1) for m in n_att},
+            "sessions": {fit_mapping: fit_sess, other: pred_sess}}
+
+
+def model_says(res: dict[str, Any], alpha: float = 0.05, power: float = 0.8) -> dict[str, Any]:
+    """Paired power per task and the boundary-vs-central TPS effect from one fit's pool."""
+    from statsmodels.stats.power import TTestPower
+
+    s = res["sessions"]
+    na = np.array([x["duration_s"] for x in s["NA-PM"]], float) / [ATM[t] for t in TASK_IDS]
+    tps = np.array([x["duration_s"] for x in s["TPS-PM"]], float) / [ATM[t] for t in TASK_IDS]
+    diff = tps - na  # (pool, 5) s per atomic movement
+    per_task = []
+    for i, t in enumerate(TASK_IDS):
+        d = diff[:, i][np.isfinite(diff[:, i])]
+        dz = float(d.mean() / d.std(ddof=1)) if len(d) > 2 and d.std(ddof=1) > 0 else math.nan
+        n = (TTestPower().solve_power(effect_size=abs(dz), alpha=alpha, power=power,
+                                      alternative="two-sided")
+             if np.isfinite(dz) and abs(dz) > 0.05 else math.inf)
+        per_task.append({"task": t, "n_pairs": int(len(d)), "mean_diff_s_per_atm":
+                         float(d.mean()) if len(d) else math.nan, "dz": dz,
+                         "n_for_power": float(math.ceil(n)) if np.isfinite(n) else None})
+    central = diff[:, [TASK_IDS.index(t) for t in CENTRAL_TASKS]]
+    boundary = diff[:, TASK_IDS.index(BOUNDARY_TASK)]
+    return {"alpha": alpha, "power": power, "per_task": per_task,
+            "boundary_vs_central": {
+                "boundary_task": BOUNDARY_TASK, "central_tasks": list(CENTRAL_TASKS),
+                "tps_minus_na_boundary_s_per_atm": float(np.nanmean(boundary)),
+                "tps_minus_na_central_s_per_atm": float(np.nanmean(central)),
+                "difference": float(np.nanmean(boundary) - np.nanmean(central))}}
+
+
+def run_fit(cfg: SimulateConfig, fc: FitConfig, real_root: Path, scene: Any,
+            profile: str) -> dict[str, Any]:
+    """Both directions and what the NA-PM fit says; sessions dropped from the record."""
+    from pipeline.simulate.participant import sample_participants
+
+    targets = paper_targets(real_root)
+    people = sample_participants(fc.pool, fc.seed, cfg.noise_scale, prefix="fit")
+    ex = ProcessPoolExecutor(max_workers=fc.jobs) if fc.jobs > 1 else None
+    try:
+        maps = (list(ex.map(_calibrate, [(sp, profile) for sp in people])) if ex is not None
+                else [_calibrate((sp, profile)) for sp in people])
+        kept = [(sp, pm) for sp, pm in zip(people, maps, strict=True) if pm is not None]
+        pool = Pool([k[0] for k in kept], [k[1] for k in kept], cfg, scene, profile, ex)
+        return _both(targets, pool, fc, cfg)
+    finally:
+        if ex is not None:
+            ex.shutdown()
+
+
+def _both(targets: dict[str, Any], pool: Pool, fc: FitConfig, cfg: SimulateConfig
+          ) -> dict[str, Any]:
+    out: dict[str, Any] = {"method": "grid synthetic likelihood (see pipeline/simulate/fit.py)",
+                           "hand_source": "ideal", "world": cfg.trial.world,
+                           "config": dataclasses.asdict(fc), "paper": targets}
+    for fit_on in ("NA-PM", "TPS-PM"):
+        res = fit_and_predict(fit_on, targets, pool, fc)
+        if fit_on == "NA-PM":
+            out["model_says"] = model_says(res, cfg.alpha, cfg.target_power)
+        res.pop("sessions")
+        out["tps_from_na" if fit_on == "NA-PM" else "na_from_tps"] = res
+    out["oos_hits_tps_from_na"] = out["tps_from_na"]["hits"]
+    out["oos_hits_na_from_tps"] = out["na_from_tps"]["hits"]
+    return out
+
+
+def table_rows(doc: dict[str, Any]) -> pd.DataFrame:
+    """The 10 out-of-sample cells (and the in-sample fit) as one table."""
+    rows = []
+    for key in ("tps_from_na", "na_from_tps"):
+        r = doc[key]
+        for kind in ("fitted", "predicted"):
+            for c in r[kind]:
+                rows.append({"fit on": r["fit_on"], "mapping": r["fit_on"] if kind == "fitted"
+                             else r["predict"], "kind": kind, **c})
+    return pd.DataFrame(rows)
+
+
+def figure(doc: dict[str, Any], path: Path) -> Path:
+    """Paper vs simulated median/atm per task and mapping (intervals), as a PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from pipeline.atomic import atomic_path
+
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.4), sharey=True)
+    for ax, key in zip(axes, ("tps_from_na", "na_from_tps"), strict=True):
+        r = doc[key]
+        for k, (kind, col) in enumerate((("fitted", "tab:blue"), ("predicted", "tab:orange"))):
+            cells = r[kind]
+            x = np.array(TASK_IDS) + (k - 0.5) * 0.3
+            mid = np.array([c["sim_median"] for c in cells])
+            err = np.array([[c["sim_median"] - c["lo95"] for c in cells],
+                            [c["hi95"] - c["sim_median"] for c in cells]])
+            name = r["fit_on"] if kind == "fitted" else r["predict"]
+            ax.errorbar(x, mid, yerr=err, fmt="o", color=col, capsize=3,
+                        label=f"simulated {name} ({kind})")
+            ax.plot(x, [c["paper"] for c in cells], "kx", ms=8,
+                    label="paper" if k == 0 else None)
+        ax.set_title(f"fit on {r['fit_on']}: {r['hits']}/5 hits predicting {r['predict']}")
+        ax.set_xticks(TASK_IDS)
+        ax.set_xlabel("task")
+    axes[0].set_ylabel("median duration / atomic movement (s)")
+    axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(path, suffix=".png") as tmp:
+        fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def write_fit(doc: dict[str, Any], out: Path) -> list[Path]:
+    """fit.json, fit.csv (the table) and fit.png (the figure) under ``out``."""
+    from pipeline.atomic import atomic_path, write_json
+
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(out / "fit.json", doc)
+    with atomic_path(out / "fit.csv", suffix=".csv") as tmp:
+        table_rows(doc).to_csv(tmp, index=False)
+    return [out / "fit.json", out / "fit.csv", figure(doc, out / "fit.png")]

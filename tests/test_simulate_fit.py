@@ -1,0 +1,75 @@
+"""The fit on one mapping's paper timings: targets, likelihood, hit rule, trait scaling."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from _fixtures_simulate import participants, run_cli
+
+from analysis.stats import load_reference
+from pipeline.simulate.fit import (
+    cohort_medians,
+    interval_cells,
+    paper_targets,
+    scale_traits,
+    synthetic_loglik,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_targets_are_the_table4_median_per_atm_row():
+    t = paper_targets(ROOT / "dataset" / "participants")
+    row = load_reference()["table4"]["rows"]["mean/atm"]  # printed "mean/atm" = median/atm
+    for m in ("NA-PM", "TPS-PM"):
+        assert np.round(t[m]["median_per_atm"], 1).tolist() == row[m]
+        assert len(t[m]["failures"]) == 5
+
+
+def test_synthetic_likelihood_peaks_at_the_data():
+    rng = np.random.default_rng(0)
+    y = np.array([3.3, 2.8, 3.6, 2.9, 3.5])
+    lls = [synthetic_loglik(y, y + shift + rng.normal(0, 0.3, (400, 5)))
+           for shift in (-1.0, -0.3, 0.0, 0.3, 1.0)]
+    assert int(np.argmax(lls)) == 2
+
+
+def test_a_hit_needs_the_value_inside_a_narrow_interval():
+    rng = np.random.default_rng(1)
+    y = np.array([3.0] * 5)
+    sims = np.column_stack([3.0 + rng.normal(0, 0.2, 1000),  # narrow, centred: hit
+                            3.0 + rng.normal(0, 1.0, 1000),  # contains it but too wide
+                            4.5 + rng.normal(0, 0.2, 1000),  # narrow, misses it
+                            3.2 + rng.normal(0, 0.3, 1000),
+                            np.full(1000, np.nan)])  # no simulated success at all
+    cells = interval_cells(y, sims, 0.3)
+    assert [c["hit"] for c in cells] == [True, False, False, True, False]
+    assert cells[1]["inside"] and not cells[1]["within_band"]
+
+
+def test_cohort_medians_of_five():
+    sessions = [{"duration_s": [4.0 * k, 12.0, 8.0, 8.0, np.nan]} for k in range(1, 6)]
+    med = cohort_medians(sessions, 50, np.random.default_rng(0))
+    assert med.shape == (50, 5)
+    assert np.allclose(med[:, 1:4], 1.0) and np.isnan(med[:, 4]).all()
+
+
+def test_trait_multipliers():
+    sp = participants(1)[0]
+    th = {"time": 0.5, "noise": 2.0, "tol": 1.0, "affine": 0.0, "learn": 1.0}
+    s2 = scale_traits(sp, th)
+    a, b = sp.traits, s2.traits
+    assert b.fitts_a == pytest.approx(0.5 * a.fitts_a) and b.plan_s == pytest.approx(0.5 * a.plan_s)
+    assert b.sdn == pytest.approx(2 * a.sdn) and b.alpha0 == 1.0
+    assert b.learn_tau_s == a.learn_tau_s and b.tol_scale == a.tol_scale
+    same = scale_traits(sp, dict(th, time=1.0, noise=1.0, affine=1.0))
+    assert same.traits == a
+
+
+def test_fit_without_the_paper_participants_is_one_line_exit_2(tmp_path):
+    r = run_cli("simulate", "fit", "--real", str(tmp_path / "none"), "--out",
+                str(tmp_path / "out"))
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
+    assert "no paper participants" in r.stderr and not (tmp_path / "out").exists()
