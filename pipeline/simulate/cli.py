@@ -58,6 +58,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="seconds of prior use of the mapping (default: the playground time)")
     t.add_argument("--rrd", type=Path, default=None, help="write a rerun log of the attempt")
     t.add_argument("--json", type=Path, default=None, help="write the attempt record as JSON")
+    t.add_argument("--world", choices=("physics", "rules"), default=None,
+                   help="task world of the attempt (default: profile simulate.trial.world)")
     f = sub.add_parser("fit", help="fit the participant model on one mapping's paper timings, "
                        "predict the other's (reports/simulation/fit.json)")
     _common(f)
@@ -254,9 +256,14 @@ def _trial(args: argparse.Namespace) -> int:
     else:
         hands = IdealHandState(int(round(sp.person.closing_frames)))
     practice = cfg.playground_s if args.practice is None else args.practice
-    r = AttemptRunner(task, res.scene, sp, mapping, hands, closure_shift(sp.person), rng, tcfg,
-                      dataclasses.replace(cfg.trial, keep_log=True), cfg.physics, practice,
-                      1.0, args.attempt).run()
+    trial = dataclasses.replace(cfg.trial, keep_log=True,
+                                world=args.world or cfg.trial.world)
+    runner = AttemptRunner(task, res.scene, sp, mapping, hands, closure_shift(sp.person), rng,
+                           tcfg, trial, cfg.physics, practice, 1.0, args.attempt)
+    frames = getattr(runner.world, "frames", None)  # the physics world's joint states
+    if frames is not None:
+        runner.world.keep_frames = args.rrd is not None
+    r = runner.run()
     record = {**r.summary(), "participant": sp.pid, "map": str(args.map or "calibrated"),
               "moves": r.moves, "events": r.events}
     if args.json is not None:
@@ -264,7 +271,12 @@ def _trial(args: argparse.Namespace) -> int:
     if args.rrd is not None:
         from pipeline.viz.trial import log_trial
 
-        log_trial(r, res.scene, args.rrd, f"{sp.pid}-task{task.number}-{args.mapping}")
+        joints = quats = None
+        if frames:
+            joints = np.array([f.q for f in frames])
+            quats = np.array([[f.cubes[k][1] for k in r.cube_names] for f in frames])
+        log_trial(r, res.scene, args.rrd, f"{sp.pid}-task{task.number}-{args.mapping}",
+                  joints=joints, cube_quats=quats)
     print(json.dumps(r.summary(), default=float))
     return 0
 

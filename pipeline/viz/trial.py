@@ -1,4 +1,5 @@
-"""Rerun log of one simulated task attempt: hand path in arm space, gripper in robot space."""
+"""Rerun log of one simulated task attempt: hand path in arm space, the robot (links posed by
+the simulated joint states, :mod:`pipeline.viz.robot`), cubes and gripper in robot space."""
 
 from __future__ import annotations
 
@@ -61,8 +62,15 @@ def blueprint() -> rrb.Blueprint:
 
 
 def log_trial(result: Any, scene: Any, out: str | Path, name: str = "trial",
-              every: int = 1) -> Path:
-    """Write ``out`` (.rrd) for an AttemptResult with its per-frame log; returns the path."""
+              every: int = 1, joints: np.ndarray | None = None,
+              cube_quats: np.ndarray | None = None) -> Path:
+    """Write ``out`` (.rrd) for an AttemptResult with its per-frame log; returns the path.
+
+    joints: (k, 6) simulated joint states (physics world); None: the gripper-down IK of the
+    gripper path (rule world). cube_quats: (k, c, 4) wxyz cube orientations (physics).
+    """
+    from pipeline.viz import robot as viz_robot
+
     lg = result.log
     if not len(lg.get("tcp", [])):
         raise ValueError("log_trial: the attempt was run without its per-frame log")
@@ -84,6 +92,9 @@ def log_trial(result: Any, scene: Any, out: str | Path, name: str = "trial",
     for e in result.events:
         by_frame.setdefault(int(e["frame"]), []).append(e)
     half = scene.cube_size / 2
+    Q = joints if joints is not None else viz_robot.joints_from_tcp(tcp)
+    link_pos, link_rot = viz_robot.link_poses(Q)
+    viz_robot.log_static(rec)
     for i in range(0, len(tcp), every):
         rec.set_time("frame", sequence=i)
         rec.set_time("time", duration=i / 30.0)
@@ -92,8 +103,11 @@ def log_trial(result: Any, scene: Any, out: str | Path, name: str = "trial",
                                                      else [60, 160, 60]]))
         rec.log("robot/target", rr.Points3D([lg["target"][i]], radii=0.004))
         cubes = lg["cubes"][i]
+        rot = ([rr.Quaternion(xyzw=[*q[1:], q[0]]) for q in cube_quats[i]]
+               if cube_quats is not None else None)
         rec.log("robot/cubes", rr.Boxes3D(centers=cubes, half_sizes=[[half] * 3] * len(cubes),
-                                          labels=list(result.cube_names)))
+                                          labels=list(result.cube_names), quaternions=rot))
+        viz_robot.log_frame(rec, link_pos[i], link_rot[i], float(lg["gap"][i]))
         rec.log("user/hand", rr.Points3D([u[i], um[i]], radii=[0.01, 0.006],
                                          labels=["intended", "measured"]))
         rec.log("gripper/gap_m", rr.Scalars(float(lg["gap"][i])))
@@ -107,6 +121,8 @@ def log_trial(result: Any, scene: Any, out: str | Path, name: str = "trial",
         rec.set_time("time", duration=f / 30.0)
         for e in events:
             detail = {k: v for k, v in e.items() if k not in ("frame", "kind")}
-            rec.log("events", rr.TextLog(f"{e['kind']} {detail}" if detail else e["kind"]))
+            level = "WARN" if e["kind"] in ("failure", "contact") else "INFO"
+            rec.log("events", rr.TextLog(f"{e['kind']} {detail}" if detail else e["kind"],
+                                         level=level))
     rec.flush()
     return out
