@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -134,3 +135,56 @@ def test_urdf_without_the_joints_is_one_line_exit_2(tmp_path):
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "joint5" in lines[0]
     assert "Traceback" not in r.stderr
+
+
+def test_a_physics_attempt_is_deterministic_for_its_seed():
+    from _fixtures_simulate import maps_of, participants, scene_and_clamp, teleop
+
+    from pipeline.simulate.gripper import IdealHandState, closure_shift
+    from pipeline.simulate.trial import AttemptRunner, TrialConfig
+
+    scene = scene_and_clamp()[0]
+    p = participants(1)[0]
+    cfg = dataclasses.replace(TrialConfig(), world="physics")
+    runs = []
+    for _ in range(2):
+        r = AttemptRunner(TASKS[1], scene, p, maps_of(p)["NA-PM"], IdealHandState(10),
+                          closure_shift(p.person), np.random.default_rng(5), teleop(),
+                          cfg).run()
+        runs.append(r)
+    a, b = runs
+    assert a.summary() == b.summary() and a.events == b.events
+    assert np.array_equal(a.log["tcp"], b.log["tcp"])
+    assert np.array_equal(a.log["cubes"], b.log["cubes"])
+
+
+def test_two_cohort_runs_give_identical_participant_folders(tmp_path):
+    import json
+
+    root = Path(__file__).resolve().parents[1]
+    profile = json.loads((root / "pipeline" / "profiles" / "quick.json").read_text())
+    profile["simulate"].update({"n_participants": 1, "hand_source": "ideal", "jobs": 1})
+    prof = tmp_path / "tiny.json"
+    prof.write_text(json.dumps(profile))
+    outs = [tmp_path / f"run{k}" for k in (1, 2)]
+    for out in outs:
+        r = run_cli("simulate", "cohort", "--out", str(out), "--profile", str(prof))
+        assert r.returncode == 0, r.stderr
+    files = sorted(p.relative_to(outs[0]) for p in (outs[0] / "participants").rglob("*")
+                   if p.is_file())
+    assert files
+    for f in files:
+        assert (outs[0] / f).read_bytes() == (outs[1] / f).read_bytes(), f
+
+
+def test_scalar_ik_equals_the_vectorised_gripper_down_ik(scene):
+    w = PhysicsWorld(scene, None, initial_cubes(TASKS[1], scene))
+    rng = np.random.default_rng(3)
+    P = np.column_stack([rng.uniform(-0.4, 0.5, 300), rng.uniform(-0.4, 0.4, 300),
+                         rng.uniform(-0.1, 0.5, 300)])
+    Q, ok = w.robot.down_ik(P)
+    for p, q, k in zip(P, Q, ok, strict=True):
+        mine = w._ik(p)
+        assert (mine is not None) == bool(k)
+        if k:
+            assert np.allclose(mine, q, atol=1e-12)

@@ -15,6 +15,7 @@ gripper points down); the fingers close along its x axis; the TCP is ``tcp_offse
 
 from __future__ import annotations
 
+import math
 from typing import Final
 
 from pipeline.simulate.physics.config import MujocoConfig
@@ -36,7 +37,6 @@ FINGER_MASS_KG: Final[float] = 0.05
 PADS: Final[tuple[str, str]] = ("pad_left", "pad_right")
 #: the gripper's geoms touch the scene (contype 2, scene conaffinity 3), not each other
 COLLIDE: Final[str] = 'contype="2" conaffinity="0"'
-LINK_SETBACK_M: Final[float] = 0.008  # the finger links' inner faces behind the pads'
 FINGER_JOINTS: Final[tuple[str, str]] = ("finger_left", "finger_right")
 
 
@@ -58,9 +58,11 @@ def gripper_xml(tcp_offset: float, cfg: MujocoConfig) -> tuple[str, str, str]:
     for side, sgn in (("left", 1.0), ("right", -1.0)):
         # the pad's inner face at sgn * (HALF_STROKE - q); the slide axis points inwards
         px = sgn * (HALF_STROKE + th)
-        # the finger links stand back from the pads and spread outwards (148 mm open)
-        l_in, l_out = HALF_STROKE + LINK_SETBACK_M, HALF_STROKE + 2 * th + LINK_SPREAD_M
-        lx, lh = sgn * (l_in + l_out) / 2, (l_out - l_in) / 2
+        # the finger link rises from the pad and leans outwards by LINK_SPREAD_M at the top
+        # (the 2F-85's linkage: 148 mm wide open at the knuckles, pad-wide at the tips)
+        lx = sgn * (HALF_STROKE + th + LINK_SPREAD_M / 2)
+        beta = -sgn * math.atan2(LINK_SPREAD_M, 2 * link_hz)
+        lh = math.hypot(LINK_SPREAD_M, 2 * link_hz) / 2
         fingers.append(f"""
       <body name="finger_{side}">
         <joint name="finger_{side}" type="slide" axis="{-sgn} 0 0" range="0 {HALF_STROKE}"
@@ -70,8 +72,9 @@ def gripper_xml(tcp_offset: float, cfg: MujocoConfig) -> tuple[str, str, str]:
               friction="{cfg.friction_pad} 0.02 0.001"
               condim="4" solref="0.01 1" solimp="0.99 0.999 0.0005" {COLLIDE}
               rgba="0.15 0.15 0.15 1"/>
-        <geom name="link_{side}" type="box" size="{lh} {PAD_WIDTH_M / 2} {link_hz}"
-              pos="{lx} 0 {link_cz}" mass="{FINGER_MASS_KG / 2}" {COLLIDE} rgba="0.6 0.6 0.6 1"/>
+        <geom name="link_{side}" type="box" size="{th} {PAD_WIDTH_M / 2} {lh}"
+              pos="{lx} 0 {link_cz}" euler="0 {beta} 0" mass="{FINGER_MASS_KG / 2}" {COLLIDE}
+              rgba="0.6 0.6 0.6 1"/>
       </body>""")
     body = f"""
     <body name="gripper" pos="0 0 0">

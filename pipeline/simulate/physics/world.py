@@ -77,6 +77,7 @@ class PhysicsWorld:
         self.rng = rng
         chain, _ = read_urdf(urdf)
         self.robot: VP6242 = default_robot() if Path(urdf) == URDF_PATH else VP6242(urdf)
+        self._limits = [(float(lo), float(hi)) for lo, hi in self.robot.limits]
         self._vmax = np.array([cfg.joint_speed or j.velocity for j in chain]) / fps
         self._s = scene.cube_size
         self.cubes = {k: Cube(k, np.asarray(p, float).copy(), s) for k, (p, s) in cubes.items()}
@@ -101,6 +102,8 @@ class PhysicsWorld:
         self._cube_body = {k: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, k) for k in self.cubes}
         self._cube_qadr = {k: m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, k)]
                            for k in self.cubes}
+        self._cube_dof = {k: m.jnt_dofadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, k)]
+                          for k in self.cubes}
         self._table = self._gid["table"]
         self._platform_geoms = {i for n, i in self._gid.items()
                                 if mode is not None and n.startswith(f"{mode}_")}
@@ -118,6 +121,9 @@ class PhysicsWorld:
         self.frame = 0
         self.max_penetration = 0.0  # interface of the rule world (not used by physics)
         self._contacts: set[tuple[str, str]] = set()
+        self._labels = [self._label(g) for g in range(m.ngeom)]
+        self._ws_checked: dict[str, np.ndarray] = {}
+        self._ik_last: tuple[np.ndarray, np.ndarray | None] | None = None
         self.keep_frames = keep_frames
         self.frames: list[Frame] = []
         self._check_start()
@@ -125,8 +131,32 @@ class PhysicsWorld:
 
     # ------------------------------------------------------------------ arm placement
     def _ik(self, p: np.ndarray) -> np.ndarray | None:
-        q, ok = self.robot.down_ik(np.asarray(p, float)[None])
-        return q[0] if ok[0] else None
+        """Gripper-down IK of one TCP position, yaw 0: :meth:`VP6242.down_ik` for a single
+        point in scalar math (the vectorised version costs ~0.7 ms a call, most of a
+        frame's budget); tested equal to it."""
+        g, lim = self.robot.geometry, self._limits
+        L1, L2, gam = g.upper, g.fore, g.fore_angle
+        x, y, z = float(p[0]), float(p[1]), float(p[2])
+        wz = z + g.wrist - g.shoulder_z
+        rho0 = math.hypot(x, y)
+        az = math.atan2(y, x)
+        cos_e = (rho0 * rho0 + wz * wz - L1 * L1 - L2 * L2) / (2 * L1 * L2)
+        if abs(cos_e) > 1.0:
+            return None
+        e0 = math.acos(cos_e)
+
+        def wrap(a: float) -> float:
+            return (a + math.pi) % (2 * math.pi) - math.pi
+
+        for q1, rho in ((az, rho0), (wrap(az + math.pi), -rho0)):
+            for e in (e0, -e0):
+                q2 = wrap(math.atan2(rho, wz) - math.atan2(L2 * math.sin(e),
+                                                           L1 + L2 * math.cos(e)))
+                q3 = e + gam
+                q = (q1, q2, q3, 0.0, wrap(math.pi - q2 - q3), wrap(q1))
+                if all(lo <= v <= hi for v, (lo, hi) in zip(q, lim, strict=True)):
+                    return np.array(q)
+        return None
 
     @property
     def tcp(self) -> np.ndarray:
@@ -203,7 +233,13 @@ class PhysicsWorld:
         closed (True) or open (False)."""
         if self.failure is not None:
             return
-        q = self._ik(target)
+        target = np.asarray(target, dtype=float)
+        last = self._ik_last
+        if last is not None and float(np.max(np.abs(target - last[0]))) < 1e-5:
+            q = last[1]  # the servo target barely moved (idle frames): same joints
+        else:
+            q = self._ik(target)
+            self._ik_last = (target.copy(), q)
         if q is not None:  # an unreachable target keeps the last joint targets
             dq = q - self._ctrl_q
             # the joints' speed limits scale the whole step (not each joint on its own,
@@ -232,16 +268,20 @@ class PhysicsWorld:
         d = self.d
         touching: dict[str, set[str]] = {k: set() for k in self.cubes}
         now: set[tuple[str, str]] = set()
-        for c in d.contact[: d.ncon]:
-            g1, g2 = int(c.geom1), int(c.geom2)
-            n1, n2 = self._label(g1), self._label(g2)
-            for b, ga in ((n2, g1), (n1, g2)):
-                if ga in self._cube_geom:
-                    touching[self._cube_geom[ga]].add(b)
-            if n1 != "table" or n2 != "table":
-                pair = tuple(sorted((n1, n2)))
-                if "table" not in pair or any(p.startswith("gripper") for p in pair):
-                    now.add(pair)  # type: ignore[arg-type]
+        n = d.ncon
+        if n:
+            pairs = set(map(tuple, d.contact.geom[:n].tolist()))  # (ncon, 2) geom ids
+            labels = self._labels
+            for g1, g2 in pairs:
+                n1, n2 = labels[g1], labels[g2]
+                if g1 in self._cube_geom:
+                    touching[self._cube_geom[g1]].add(n2)
+                if g2 in self._cube_geom:
+                    touching[self._cube_geom[g2]].add(n1)
+                # table contacts are events only for the gripper (cubes land: "land")
+                if (n1 != "table" and n2 != "table") or g1 in self._gripper \
+                        or g2 in self._gripper:
+                    now.add((n1, n2) if n1 <= n2 else (n2, n1))
         for pair in sorted(now - self._contacts):
             self.events.append(Event(self.frame, "contact", {"a": pair[0], "b": pair[1]}))
         self._contacts = now
@@ -261,12 +301,11 @@ class PhysicsWorld:
             self.events.append(Event(self.frame, "grasp", {"cube": held}))
         elif held is None and was_held is not None:
             self.events.append(Event(self.frame, "release", {"cube": was_held}))
-        if close and self.gap < 0.005 and held is None and \
-                not any(e.kind == "close_empty" for e in self.events[-3:]) and \
-                self._finger_ctrl >= HALF_STROKE - 1e-9 and self._last_gap >= 0.005:
+        gap = self.gap
+        if close and held is None and gap < 0.005 <= self._last_gap:
             self.events.append(Event(self.frame, "close_empty",
                                      {"tcp": self.tcp.round(4).tolist()}))
-        self._last_gap = self.gap
+        self._last_gap = gap
         self.held = held
         self._check_failures()
 
@@ -284,8 +323,9 @@ class PhysicsWorld:
         return self._geom_name.get(g, str(g))
 
     def _cube_speed(self, k: str) -> float:
-        a = self.m.jnt_dofadr[mujoco.mj_name2id(self.m, mujoco.mjtObj.mjOBJ_JOINT, k)]
-        return float(np.linalg.norm(self.d.qvel[a:a + 3]))
+        a = self._cube_dof[k]
+        v = self.d.qvel[a:a + 3]
+        return math.sqrt(float(v @ v))
 
     def _support(self, k: str, touching: set[str], held: str | None) -> str:
         if k == held:
@@ -331,8 +371,13 @@ class PhysicsWorld:
                 return
         for k, c in self.cubes.items():
             fallen = c.pos[2] < sc.table_z
-            if fallen or (c.support != "moving" and c.support != "gripper"
-                          and not sc.inside_workspace(c.pos[:2])[0]):
+            if c.support in ("moving", "gripper") and not fallen:
+                continue
+            prev = self._ws_checked.get(k)
+            if not fallen and prev is not None and float(np.max(np.abs(prev - c.pos))) < 1e-4:
+                continue  # at rest where it was already found inside
+            self._ws_checked[k] = c.pos.copy()
+            if fallen or not sc.inside_workspace(c.pos[:2])[0]:
                 self._fail(CUBE_OUTSIDE, {"cube": k, "at": c.pos.round(4).tolist()})
                 return
 
