@@ -33,3 +33,9 @@ simulate-power: $(SIM_POWER) ## Simulated power analysis and TPS-NA summary (rep
 simulate-rerun: $(SIM_RRD) ## Rerun log of one simulated attempt (sim01, task 3, TPS-PM)
 
 ALL_TARGETS += $(SIM_COHORT) $(SIM_POWER) $(SIM_RRD)
+
+# Physics speed and agreement with the rules, the fit on one mapping's paper timings with its
+# out-of-sample predictions (also reports/simulation/fit.*), failures of the fitted cohort.
+bench/results/simulate.json: bench/simulate.py $(SIM_SRC) | $(INSTALLED)
+	$(PY) bench/simulate.py --out $@ --profile $(PROFILE) --classifier $(SIM_MODEL)
+BENCH_TARGETS += bench/results/simulate.json
