@@ -67,7 +67,7 @@ class FitConfig:
     pool: int = 5  # simulated participants per grid point (the same people at every point)
     cohorts: int = 400  # resampled cohorts of 5 per grid point
     seed: int = 7  # pool bodies: sample_participants(pool, seed, prefix="fit")
-    time: tuple[float, ...] = (0.3, 0.4, 0.5, 0.6)  # grid of each multiplier
+    time: tuple[float, ...] = (0.2, 0.3, 0.4, 0.5)  # grid of each multiplier
     noise: tuple[float, ...] = (0.7,)
     tol: tuple[float, ...] = (1.0,)
     affine: tuple[float, ...] = (0.0, 1.0)  # only for the TPS-PM fit (see the docstring)
