@@ -183,3 +183,17 @@ def test_predict_is_reentrant_across_threads():
         together = list(pool.map(tps.predict, blocks))
     for a, b in zip(alone, together, strict=True):
         np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("kernel", ["r", "r2logr"])
+def test_pickle_round_trip_keeps_predict_one(kernel):
+    """A map sent to another process (pickled) maps every point as the original does, on
+    both paths: predict_one's preallocated buffers are rebuilt, not copied apart."""
+    import pickle
+
+    X, Y = random_set(3)
+    tps = ThinPlateSpline(kernel=kernel).fit(X, Y)
+    back = pickle.loads(pickle.dumps(tps))
+    for p in queries(X, n=20):
+        np.testing.assert_allclose(back.predict_one(p), tps.predict_one(p), atol=1e-12)
+    np.testing.assert_allclose(back.predict(queries(X)), tps.predict(queries(X)), atol=1e-12)

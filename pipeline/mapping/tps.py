@@ -283,6 +283,18 @@ class ThinPlateSpline:
         return float(np.einsum("ia,ij,ja->", self.coef_, Phi, self.coef_))
 
     # ------------------------------------------------------------------ fast single point
+    _FAST_BUFFERS = ("_z", "_phi", "_zp", "_d", "_t", "_ones3", "_C")
+
+    def __getstate__(self) -> dict[str, Any]:
+        # _phi and _zp are views into _z; pickle would copy them apart, and predict_one would
+        # then read stale buffers. They are rebuilt on unpickling instead.
+        return {k: v for k, v in self.__dict__.items() if k not in self._FAST_BUFFERS}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        if hasattr(self, "coef_"):
+            self._init_fast()
+
     def _init_fast(self) -> None:
         m = len(self.nodes_)
         self._z = np.ones(m + 4)  # [phi_1..phi_m, p_x, p_y, p_z, 1]

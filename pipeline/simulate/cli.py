@@ -16,6 +16,7 @@ from pipeline.atomic import write_json
 from pipeline.errors import UserError
 
 DEFAULT_OUT = Path("dataset/derived/simulated")
+DEFAULT_REPORTS = Path("reports/simulation")
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -56,8 +57,21 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="seconds of prior use of the mapping (default: the playground time)")
     t.add_argument("--rrd", type=Path, default=None, help="write a rerun log of the attempt")
     t.add_argument("--json", type=Path, default=None, help="write the attempt record as JSON")
+    t.add_argument("--world", choices=("physics", "rules"), default=None,
+                   help="task world of the attempt (default: profile simulate.trial.world)")
+    f = sub.add_parser("fit", help="fit the participant model on one mapping's paper timings, "
+                       "predict the other's (reports/simulation/fit.json)")
+    _common(f)
+    f.add_argument("--real", type=Path, default=Path("dataset/participants"),
+                   help="the paper's participants (default dataset/participants)")
+    f.add_argument("--out", type=Path, default=DEFAULT_REPORTS,
+                   help=f"reports folder (default {DEFAULT_REPORTS})")
     s = sub.add_parser("scene", help="validate a task-scene file and list its targets")
     s.add_argument("file", type=Path, nargs="?", default=None, help="scene JSON (default: study)")
+    s.add_argument("--physics", action="store_true",
+                   help="also build every task's MuJoCo scene (overlaps, reach, URDF)")
+    s.add_argument("--urdf", type=Path, default=None,
+                   help="robot URDF of the physics scene (default pipeline/robot/vp6242.urdf)")
 
 
 def _config(args: argparse.Namespace) -> Any:
@@ -211,9 +225,14 @@ def _trial(args: argparse.Namespace) -> int:
     else:
         hands = IdealHandState(int(round(sp.person.closing_frames)))
     practice = cfg.playground_s if args.practice is None else args.practice
-    r = AttemptRunner(task, res.scene, sp, mapping, hands, closure_shift(sp.person), rng, tcfg,
-                      dataclasses.replace(cfg.trial, keep_log=True), cfg.physics, practice,
-                      1.0, args.attempt).run()
+    trial = dataclasses.replace(cfg.trial, keep_log=True,
+                                world=args.world or cfg.trial.world)
+    runner = AttemptRunner(task, res.scene, sp, mapping, hands, closure_shift(sp.person), rng,
+                           tcfg, trial, cfg.physics, practice, 1.0, args.attempt)
+    frames = getattr(runner.world, "frames", None)  # the physics world's joint states
+    if frames is not None:
+        runner.world.keep_frames = args.rrd is not None
+    r = runner.run()
     record = {**r.summary(), "participant": sp.pid, "map": str(args.map or "calibrated"),
               "moves": r.moves, "events": r.events}
     if args.json is not None:
@@ -221,7 +240,12 @@ def _trial(args: argparse.Namespace) -> int:
     if args.rrd is not None:
         from pipeline.viz.trial import log_trial
 
-        log_trial(r, res.scene, args.rrd, f"{sp.pid}-task{task.number}-{mapping_arg}")
+        joints = quats = None
+        if frames:
+            joints = np.array([f.q for f in frames])
+            quats = np.array([[f.cubes[k][1] for k in r.cube_names] for f in frames])
+        log_trial(r, res.scene, args.rrd, f"{sp.pid}-task{task.number}-{mapping_arg}",
+                  joints=joints, cube_quats=quats)
     print(json.dumps(r.summary(), default=float))
     return 0
 
@@ -232,10 +256,28 @@ def _scene(args: argparse.Namespace) -> int:
     scene = load_scene(args.file)
     for name, p in scene.targets().items():
         print(f"{name}: {np.round(p, 4).tolist()}")
+    if args.physics or args.urdf is not None:
+        from pipeline.simulate.physics.check import check_physics_scene
+
+        check_physics_scene(scene, args.urdf)
     print(f"scene ok: {scene.source}", file=sys.stderr)
     return 0
 
 
+def _fit(args: argparse.Namespace) -> int:
+    from pipeline.simulate.fit import run_fit, write_fit
+    from pipeline.simulate.scene import load_scene
+
+    cfg = _config(args)
+    fc = dataclasses.replace(cfg.fit, jobs=cfg.jobs) if args.jobs is not None else cfg.fit
+    doc = run_fit(cfg, fc, args.real, load_scene(args.scene), args.profile)
+    for path in write_fit(doc, args.out):
+        print(f"wrote {path}")
+    print(f"out of sample: TPS-PM from NA-PM {doc['oos_hits_tps_from_na']}/5, NA-PM from "
+          f"TPS-PM {doc['oos_hits_na_from_tps']}/5")
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
-    return {"cohort": _cohort, "pool": _pool, "trial": _trial, "scene": _scene}[args.action](
-        args)
+    return {"cohort": _cohort, "pool": _pool, "trial": _trial, "scene": _scene,
+            "fit": _fit}[args.action](args)
