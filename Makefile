@@ -1,6 +1,8 @@
 # The pipeline as a DAG of files: every target below is an artifact whose prerequisites are
 # its inputs and the code that builds it. Phony names are aliases only. Stage rules live in
-# mk/*.mk, one file per area; each appends its final artifacts to ALL_TARGETS / BENCH_TARGETS.
+# mk/*.mk, one file per area, included in stage order; each appends its final artifacts to
+# ALL_TARGETS / BENCH_TARGETS. The code prerequisites of each stage (<STAGE>_SRC) are
+# generated from its command's import closure by tools/deps.py into $(DEPS_MK).
 SHELL := bash
 .SHELLFLAGS := -eu -o pipefail -c
 MAKEFLAGS += --warn-undefined-variables --no-builtin-rules
@@ -8,7 +10,7 @@ MAKEFLAGS += --warn-undefined-variables --no-builtin-rules
 .SUFFIXES:
 .DEFAULT_GOAL := help
 
-## Profile of every stage: quick (default, minutes on 2 cores) or paper (the paper's full grid)
+## Profile of every stage: quick (default, minutes on 2 cores), paper, or path/to/profile.json
 PROFILE ?= quick
 ## Seed of every stochastic stage
 SEED ?= 0
@@ -17,17 +19,26 @@ PYTHON3 ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
 INSTALLED := $(VENV)/.installed-stamp
-PROFILE_FILE := pipeline/profiles/$(PROFILE).json
-# Code of a package folder, for prerequisites: $(call py_sources,pipeline/synth)
-py_sources = $(shell find $(1) -name '*.py' -not -path '*/__pycache__/*')
-CORE_SRC := $(wildcard pipeline/*.py) $(PROFILE_FILE)
+
+include mk/vars.mk
+
+# A profile is a name of pipeline/profiles/ or a path to a .json file.
+PROFILE_FILE := $(if $(filter %.json,$(PROFILE)),$(PROFILE),pipeline/profiles/$(PROFILE).json)
+$(call check_path,PROFILE,$(PROFILE))
+ifeq ($(wildcard $(PROFILE_FILE)),)
+$(error PROFILE=$(PROFILE): no profile file $(PROFILE_FILE) (expected quick, paper or a .json path))
+endif
+$(call check_word,SEED,$(SEED))
 
 DATA := dataset
 DERIVED := $(DATA)/derived
 REPORTS := reports
+## Folder for your own recordings (kept by every target, make clean included)
+RECORDINGS := $(DATA)/recordings
 
 ALL_TARGETS :=
 BENCH_TARGETS :=
+NOTICES :=
 
 $(INSTALLED): pyproject.toml constraints.txt
 	$(PYTHON3) -m venv $(VENV)
@@ -35,17 +46,44 @@ $(INSTALLED): pyproject.toml constraints.txt
 	$(VENV)/bin/pip install --quiet -c constraints.txt -e '.[dev]'
 	touch $@
 
-include $(sort $(wildcard mk/*.mk))
+# Generated prerequisites: one <NAME>_SRC per stage, from the modules its command runs.
+DEPS_MK := .deps/stages.mk
+ENTRY := pipeline.__main__
+STAGES := SYNTH=$(ENTRY),pipeline.synth.cli INGEST=$(ENTRY),pipeline.ingest \
+  VIZ=$(ENTRY),pipeline.viz.cli GRID=$(ENTRY),pipeline.classify.cli \
+  PREDICT=$(ENTRY),pipeline.viz.classifier CALIBSYNTH=$(ENTRY),pipeline.mapping.calibsynth \
+  CALIBRATE=$(ENTRY),pipeline.mapping.calibrate COMPARE=$(ENTRY),pipeline.mapping.compare \
+  TELEOP=$(ENTRY),pipeline.teleop.cli SIMULATE=$(ENTRY),pipeline.simulate.cli \
+  PARTICIPANT=analysis.__main__,analysis.participants STATS=analysis.__main__,analysis.stats \
+  FIGURES=analysis.__main__,analysis.figures REPORT=analysis.__main__,analysis.report \
+  NB_CROPS=notebooks/hand_crops.py NB_STUDY=notebooks/study_analysis.py \
+  BENCH_INGEST=bench/ingest.py BENCH_CLASSIFIER=bench/classifier.py BENCH_TPS=bench/tps.py \
+  BENCH_TELEOP=bench/teleop.py
+PROJECT_PY := $(shell find pipeline analysis bench notebooks -name '*.py' \
+  -not -path '*/__pycache__/*')
+$(DEPS_MK): tools/deps.py Makefile $(PROJECT_PY)
+	@$(PYTHON3) tools/deps.py --out $@ $(STAGES)
+include $(DEPS_MK)
 
-.PHONY: help install all test bench lint clean
-help: ## List the targets
-	@grep -hE '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | sort -u | \
-	  awk 'BEGIN {FS = ":.*## "}; {printf "  \033[36m%-14s\033[0m %s\n", $$1, $$2}'
-	@echo "  variables: PROFILE=$(PROFILE) (quick|paper), SEED=$(SEED)"
+# Stage order: data -> classifier -> mapping -> teleop -> simulation -> study report.
+include mk/data.mk mk/classifier.mk mk/mapping.mk mk/teleop.mk mk/simulate.mk mk/report.mk
+
+.PHONY: help install all test bench lint clean notices
+help: ## List the targets in stage order, then the variables
+	@awk 'FNR == 1 { file = FILENAME } /^[a-zA-Z_-]+:.*## / { split($$0, a, ":.*## "); \
+	  if (!(a[1] in seen)) { seen[a[1]] = 1; printf "  \033[36m%-17s\033[0m %s\n", a[1], a[2] } }' \
+	  Makefile mk/data.mk mk/classifier.mk mk/mapping.mk mk/teleop.mk mk/simulate.mk mk/report.mk
+	@echo "variables (make VAR=value ...):"
+	@awk '/^## / { doc = substr($$0, 4); next } /^[A-Z_]+ [?:]?= / && doc != "" { \
+	  printf "  \033[36m%-17s\033[0m %s\n", $$1, doc } { doc = "" }' \
+	  Makefile mk/data.mk mk/classifier.mk mk/mapping.mk mk/teleop.mk mk/simulate.mk mk/report.mk
 
 install: $(INSTALLED) ## Create .venv and install the project with pinned dependencies
 
-all: $(INSTALLED) $(ALL_TARGETS) ## Run every stage on PROFILE (default quick)
+notices: ## Say which stages this run skips, and why
+	@$(foreach n,$(NOTICES),echo $(call shell_quote,$(n));)
+
+all: $(INSTALLED) $(ALL_TARGETS) notices ## Run every stage on PROFILE (default quick)
 
 test: $(INSTALLED) ## Install and run the test suite
 	$(PY) -m pytest
@@ -55,5 +93,6 @@ bench: $(INSTALLED) $(BENCH_TARGETS) ## Run the benchmarks (figures in bench/res
 lint: $(INSTALLED) ## Static checks
 	$(VENV)/bin/ruff check .
 
-clean: ## Remove generated data and reports (keeps .venv and committed participants)
-	rm -rf $(DATA)/episodes $(DERIVED) $(REPORTS) bench/results
+# Never RECORDINGS nor dataset/participants: user data lives there.
+clean: ## Remove generated data and reports (keeps .venv, dataset/recordings, participants)
+	rm -rf $(DERIVED) $(REPORTS) bench/results .deps

@@ -248,6 +248,12 @@ def run(args: argparse.Namespace) -> int:
             print(f"ok {path}: {p.id} ({p.info.source}, {len(p.trials)} trials, "
                   f"{len(p.likert)} Likert answers)")
         else:
+            if not path.is_dir():
+                raise UserError(f"{path}: not a participant folder nor a root of participant "
+                                f"folders (expected a folder with {schema.PARTICIPANT_FILE})")
             ps = load_root(path, check_recording=True)
+            if not ps:
+                raise UserError(f"{path}: holds no participant folders (expected "
+                                f"{path}/<id>/{schema.PARTICIPANT_FILE}); nothing checked")
             print(f"ok {path}: {len(ps)} participants ({', '.join(p.id for p in ps)})")
     return 0

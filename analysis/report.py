@@ -635,6 +635,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="folder holding every stage's artifacts (default reports)")
     parser.add_argument("--out", type=Path, default=None,
                         help="HTML file to write (default REPORTS/study_report.html)")
+    parser.add_argument("--run-info", type=Path, default=None,
+                        help="run.json written by Make: the dataset and profile of this run")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -22,7 +22,7 @@ import numpy as np
 import pandas as pd
 from scipy import optimize, stats
 
-from analysis import schema
+from analysis import paper_vs_run, schema
 from analysis.participants import (
     REAL_ROOT,
     SIMULATED_ROOT,
@@ -265,8 +265,12 @@ def paper_section(out: pd.DataFrame, ref: dict[str, Any], cfg: StatsConfig) -> d
     pt["paper_p"] = paper_p
     pt["reproduces_paper"] = bool(abs(pt["p"] - paper_p) < 1e-3 and
                                   math.floor(pt["p"] * 1000) / 1000 == paper_p)
-    pt["note"] = (f"p = {pt['p']:.5f}: the paper's {paper_p} is this value truncated to 3 "
-                  f"decimals (rounding gives {round(pt['p'], 3):.3f})")
+    if pt["reproduces_paper"]:
+        pt["note"] = (f"p = {pt['p']:.5f}: the paper's {paper_p} is this value truncated to 3 "
+                      f"decimals (rounding gives {round(pt['p'], 3):.3f})")
+    else:
+        pt["note"] = (f"p = {pt['p']:.5f} does not reproduce the paper's {paper_p} (neither "
+                      "truncated nor rounded to 3 decimals)")
     return {"status": "ok", "participants": ids, "paper_ttest": pt,
             "ttest_candidates": ttest_candidates(sub, paper_p),
             "table4_rows": table4_rows(sub, ref, cfg.match_tol)}
@@ -460,8 +464,8 @@ def cohort_info(participants: list[Participant]) -> list[dict[str, Any]]:
 
 
 def compute(real: list[Participant], simulated: list[Participant],
-            cfg: StatsConfig = StatsConfig(), ref: dict[str, Any] | None = None
-            ) -> dict[str, Any]:
+            cfg: StatsConfig = StatsConfig(), ref: dict[str, Any] | None = None,
+            classifier: Path | None = None) -> dict[str, Any]:
     """All statistics as JSON-ready dicts keyed by output file stem, plus the outcomes table."""
     ref = ref or load_reference()
     cohorts = {"real": real, "simulated": simulated}
@@ -483,8 +487,10 @@ def compute(real: list[Participant], simulated: list[Participant],
                                     "only), and none were invented")
     paper = (paper_section(outs["real"], ref, cfg) if real else
              {"status": "missing", "reason": "no real participants found"})
+    vs_run = paper_vs_run.build(paper, likert, [p.id for p in real], classifier, ref)
     return {
         "summary": summary, "paired": paired, "likert": likert, "paper": paper,
+        "paper_vs_run": vs_run,
         "config": {**dataclasses.asdict(cfg),
                    "inputs": {s: _digest(ps) for s, ps in cohorts.items()}},
         "participants": {s: cohort_info(ps) for s, ps in cohorts.items()},
@@ -498,7 +504,8 @@ def write(results: dict[str, Any], out_dir: Path) -> list[Path]:
     """Write the JSON files and outcomes.csv atomically; return their paths."""
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []
-    for stem in ("participants", "summary", "paired", "likert", "paper", "config"):
+    for stem in ("participants", "summary", "paired", "likert", "paper", "paper_vs_run",
+                 "config"):
         path = out_dir / f"{stem}.json"
         write_json(path, results[stem])
         paths.append(path)
@@ -515,6 +522,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help=f"root of the real participants (default {REAL_ROOT})")
     parser.add_argument("--simulated", type=Path, default=SIMULATED_ROOT,
                         help=f"root of the simulated participants (default {SIMULATED_ROOT})")
+    parser.add_argument("--classifier", type=Path, default=None,
+                        help="the classifier stage's classifier_summary.json, for the paper "
+                             "vs run record (absent: its rows say missing)")
     parser.add_argument("--out", type=Path, default=Path("reports/stats"),
                         help="output folder (default reports/stats)")
 
@@ -525,12 +535,13 @@ def run(args: argparse.Namespace) -> int:
     if not real and not simulated:
         raise UserError(f"no participants under {args.real} or {args.simulated}: expected "
                         "folders <id>/participant.json (see docs/study.md)")
-    results = compute(real, simulated)
+    results = compute(real, simulated, classifier=args.classifier)
     for path in write(results, args.out):
         print(f"wrote {path}")
     paper = results["paper"]
     if paper["status"] == "ok":
         pt = paper["paper_ttest"]
         print(f"paper t-test: t = {pt['t']:.4f}, dof = {pt['dof']:.0f}, p = {pt['p']:.5f} "
-              f"(paper: {pt['paper_p']})")
+              f"(paper: {pt['paper_p']}; "
+              f"{'reproduced' if pt['reproduces_paper'] else 'NOT reproduced'})")
     return 0

@@ -32,6 +32,7 @@ import torch
 
 from pipeline.atomic import write_json
 from pipeline.episode import open_episode
+from pipeline.teleop.cli import map_of
 from pipeline.teleop.components import load_classifier, load_mapping
 from pipeline.teleop.config import load_config
 from pipeline.teleop.loop import COMPUTE_STAGES, TeleopLoop, run_loop
@@ -55,7 +56,9 @@ def decode_ms(path: Path) -> tuple[list, np.ndarray, object, float]:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--episodes", type=Path, nargs="+", required=True)
-    ap.add_argument("--map", type=Path, required=True)
+    maps = ap.add_mutually_exclusive_group(required=True)
+    maps.add_argument("--map", type=Path)
+    maps.add_argument("--maps", type=Path, help="maps folder: the first episode's participant's")
     ap.add_argument("--classifier", type=Path, required=True)
     ap.add_argument("--profile", default="quick")
     ap.add_argument("--out", type=Path, default=Path("bench/results/teleop.json"))
@@ -66,6 +69,8 @@ def main() -> int:
     clf = load_classifier(args.classifier, cfg)  # also sets torch to cfg.torch_threads
     torch.set_num_threads(1)  # the benchmark is defined on one core, whatever the profile
     decoded = [decode_ms(p) for p in args.episodes]
+    if args.map is None:
+        args.map = map_of(args.maps, open_episode(args.episodes[0]).meta.participant)
     fps = decoded[0][3]
     res: dict[str, object] = {
         "episodes": " ".join(str(p) for p in args.episodes),

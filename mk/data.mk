@@ -1,44 +1,71 @@
-# Data path: synthetic (or user) episodes -> hand crops -> rerun logs and the crops notebook.
-SYNTH_EPISODES := $(DATA)/episodes
+# Data path: synthetic (or your own) episodes -> hand crops -> rerun logs and the crops notebook.
+# Generated data lives under dataset/derived/; your recordings stay where you keep them
+# (dataset/recordings/ is the documented place) and no target ever writes or deletes there.
+SYNTH_EPISODES := $(DERIVED)/episodes
 ## Folder of hand episodes to ingest: the synthetic default, or EPISODES=path/to/recordings
 EPISODES ?= $(SYNTH_EPISODES)
+$(call check_path,EPISODES,$(EPISODES))
+export EPISODES
 HANDS := $(DERIVED)/hands
-SYNTH_SRC := $(call py_sources,pipeline/synth) pipeline/episode.py pipeline/rosmsg.py \
-	pipeline/kinect.py
-INGEST_SRC := pipeline/ingest.py pipeline/hands.py pipeline/episode.py pipeline/kinect.py
-# Episodes to ingest, listed when the recipe runs (after synth has written them). The synthetic
-# folder is represented by its manifest, rewritten whenever the episodes are; a user folder by
-# its .mcap files themselves.
-EPISODE_FILES = $(sort $(wildcard $(EPISODES)/*.mcap))
-ifeq ($(EPISODES),$(SYNTH_EPISODES))
-EPISODE_INPUTS := $(SYNTH_EPISODES)/manifest.json
-else
-EPISODE_INPUTS := $(sort $(wildcard $(EPISODES)/*.mcap))
+# USER_DATA is 1 when EPISODES names a folder of your own: no synthetic set is generated.
+USER_DATA := $(if $(filter $(abspath $(SYNTH_EPISODES)),$(abspath $(EPISODES))),,1)
+ifeq ($(USER_DATA),1)
+ifeq ($(wildcard $(EPISODES)/*.mcap),)
+$(error EPISODES=$(EPISODES): no .mcap episodes in this folder (see docs/episode-format.md))
 endif
+endif
+# This run's dataset in words, for the stages' notices
+DATASET_NAME := $(if $(USER_DATA),your episodes in $(EPISODES),the synthetic episodes)
 
 $(SYNTH_EPISODES)/manifest.json: $(SYNTH_SRC) $(PROFILE_FILE) | $(INSTALLED)
-	$(PY) -m pipeline synth --out $(SYNTH_EPISODES) --profile $(PROFILE) --seed $(SEED)
+	$(PY) -m pipeline synth --out $(SYNTH_EPISODES) --profile "$$PROFILE" --seed "$$SEED"
 
-synth: $(SYNTH_EPISODES)/manifest.json ## Generate the synthetic default episodes (dataset/episodes)
+synth: $(SYNTH_EPISODES)/manifest.json ## Generate the synthetic episodes (dataset/derived/episodes)
 
+# The list of ingested files is a prerequisite: EPISODE_LIST is rewritten (when Make reads
+# this file) only when the list changes, so removing or adding an episode, or switching
+# between EPISODES and the default, rebuilds the hand dataset and everything after it. The
+# synthetic folder is listed by its manifest, which synth rewrites with the episodes (synth
+# leaves no stale episode behind, so the folder's files are exactly the manifest's).
+EPISODE_LIST := $(DERIVED)/episodes.list
+ifeq ($(USER_DATA),1)
+EPISODE_LIST_TEXT := $(sort $(wildcard $(EPISODES)/*.mcap))
+EPISODE_INPUTS := $(EPISODE_LIST) $(EPISODE_LIST_TEXT)
+else
+EPISODE_LIST_TEXT := synthetic $(SYNTH_EPISODES)/manifest.json
+EPISODE_INPUTS := $(EPISODE_LIST) $(SYNTH_EPISODES)/manifest.json
+endif
+ifneq ($(strip $(file <$(EPISODE_LIST))),$(strip $(EPISODE_LIST_TEXT)))
+$(shell mkdir -p $(DERIVED))
+$(file >$(EPISODE_LIST),$(EPISODE_LIST_TEXT))
+endif
+# Episode files, listed when a recipe runs (after synth has written them).
+EPISODE_FILES = $(sort $(wildcard $(EPISODES)/*.mcap))
+# The first episode of the folder: the one the episode log, the classifier log and the
+# teleop replay show (whatever its participant is called).
+FIRST_EPISODE = $(firstword $(EPISODE_FILES))
+
+# The file names go to the command through a file and xargs, never through a shell string.
 $(HANDS)/index.parquet: $(EPISODE_INPUTS) $(INGEST_SRC) $(PROFILE_FILE) | $(INSTALLED)
-	$(PY) -m pipeline ingest $(EPISODE_FILES) --out $(HANDS) --profile $(PROFILE) --jobs 2
+	$(file >$(DERIVED)/.ingest-files,$(subst $(space),$(newline),$(EPISODE_FILES)))
+	xargs -d '\n' -a $(DERIVED)/.ingest-files $(PY) -m pipeline ingest --out $(HANDS) \
+	  --profile "$$PROFILE" --jobs 2
+	rm -f $(DERIVED)/.ingest-files
 
 ingest: $(HANDS)/index.parquet ## Cut hand crops into dataset/derived/hands
 
 RRD_DIR := $(REPORTS)/rrd
-# The first episode of the folder (syn01_e1 for the synthetic default)
-RRD_EPISODE := $(if $(filter $(SYNTH_EPISODES),$(EPISODES)),syn01_e1,$(basename $(notdir \
-	$(firstword $(EPISODE_INPUTS)))))
-EPISODE_RRD := $(RRD_DIR)/episode_$(RRD_EPISODE).rrd
-$(EPISODE_RRD): $(EPISODE_INPUTS) pipeline/viz/episode.py pipeline/viz/cli.py $(INGEST_SRC)
-	$(PY) -m pipeline viz episode $(EPISODES)/$(RRD_EPISODE).mcap --out $@ --every 2
+EPISODE_RRD := $(RRD_DIR)/episode.rrd
+$(EPISODE_RRD): export FIRST_EPISODE_FILE = $(FIRST_EPISODE)
+$(EPISODE_RRD): $(EPISODE_INPUTS) $(VIZ_SRC) | $(INSTALLED)
+	$(PY) -m pipeline viz episode "$$FIRST_EPISODE_FILE" --out $@ --every 2
 	$(VENV)/bin/rerun rrd verify $@
 
-rerun: $(EPISODE_RRD) ## Rerun log of an episode (reports/rrd/*.rrd); open with `rerun FILE`
+rerun: $(EPISODE_RRD) ## Rerun log of the folder's first episode (reports/rrd/episode.rrd)
 
 NB_OUT := $(REPORTS)/notebooks
-$(NB_OUT)/hand_crops.html: notebooks/hand_crops.py $(HANDS)/index.parquet
+$(NB_OUT)/hand_crops.html: notebooks/hand_crops.py $(NB_CROPS_SRC) $(HANDS)/index.parquet \
+    | $(INSTALLED)
 	@mkdir -p $(NB_OUT)
 	$(VENV)/bin/jupytext --to ipynb --output $(NB_OUT)/hand_crops.ipynb $<
 	$(VENV)/bin/jupyter nbconvert --to html --execute --ExecutePreprocessor.timeout=600 \
@@ -46,7 +73,7 @@ $(NB_OUT)/hand_crops.html: notebooks/hand_crops.py $(HANDS)/index.parquet
 
 crops-notebook: $(NB_OUT)/hand_crops.html ## Execute the hand-crops notebook into reports/notebooks
 
-bench/results/ingest.json: bench/ingest.py $(INGEST_SRC) $(SYNTH_EPISODES)/manifest.json
+bench/results/ingest.json: bench/ingest.py $(BENCH_INGEST_SRC) $(SYNTH_EPISODES)/manifest.json
 	$(PY) bench/ingest.py --episodes $(SYNTH_EPISODES) --out $@
 
 .PHONY: synth ingest rerun crops-notebook

@@ -2,8 +2,8 @@
 #
 # The report gathers the other stages' artifacts. Those that are final targets of their mk
 # files (listed in ALL_TARGETS) become prerequisites through secondary expansion, so the
-# report is rendered after them whatever the include order; those that already exist are
-# prerequisites too, so the report re-renders when they change.
+# report is rendered after them; those that already exist are prerequisites too, so the
+# report re-renders when they change.
 
 PARTICIPANTS := $(DATA)/participants
 SIM_PARTICIPANTS := $(DERIVED)/simulated/participants
@@ -11,49 +11,54 @@ STUDY_STATS := $(REPORTS)/stats
 STUDY_FIGURES := $(REPORTS)/figures/study_figures.json
 STUDY_REPORT := $(REPORTS)/study_report.html
 STUDY_NOTEBOOK := $(REPORTS)/notebooks/study_analysis.html
+CLF_SUMMARY := $(REPORTS)/tables/classifier_summary.json
 
-# Code of each step: data loading and statistics, figures, report (template included).
-STUDY_DATA_SRC := analysis/__init__.py analysis/__main__.py analysis/schema.py \
-  analysis/participants.py
-STATS_SRC := $(STUDY_DATA_SRC) analysis/stats.py analysis/paper_reference.json
-FIGURES_SRC := $(STUDY_DATA_SRC) analysis/figures.py
-REPORT_SRC := $(STATS_SRC) analysis/report.py analysis/tables.py \
-  $(wildcard analysis/templates/*)
-ANALYSIS_SRC := $(call py_sources,analysis) $(wildcard analysis/templates/*) \
-  analysis/paper_reference.json
 # The participant roots themselves are prerequisites: adding or removing a participant
 # changes the folder's mtime even when the copied files are older than the report.
 PARTICIPANT_INPUTS := $(wildcard $(PARTICIPANTS)) $(wildcard $(PARTICIPANTS)/*/*) \
   $(wildcard $(SIM_PARTICIPANTS)) $(wildcard $(SIM_PARTICIPANTS)/*/*)
 STATS_OUT := $(addprefix $(STUDY_STATS)/,participants.json summary.json paired.json \
-  likert.json paper.json config.json outcomes.csv likert_answers.csv)
+  likert.json paper.json paper_vs_run.json config.json outcomes.csv likert_answers.csv)
 # Artifacts of the classifier, mapping and simulation stages that the report shows.
 REPORT_ARTIFACTS := $(addprefix $(REPORTS)/,tables/cnn_top10.csv tables/lrcn_top10.csv \
   tables/lrcn_seqlen.csv tables/classifier_summary.json mapping/qa.csv \
   mapping/napm_vs_tps.csv mapping/napm_vs_tps.json figures/napm_vs_tps.png \
   simulation/power.csv simulation/power.json simulation/summary.json)
+# What the report says about the data this run used (rewritten only when it changes).
+RUN_INFO := $(DERIVED)/run.json
+RUN_INFO_TEXT := {"dataset": "$(if $(USER_DATA),user,synthetic)", "episodes": \
+  "$(EPISODES)", "profile": "$(PROFILE)", "seed": "$(SEED)", "skipped": [$(foreach \
+  n,$(NOTICES),"$(subst ",',$(strip $(n)))",) null]}
+ifneq ($(strip $(file <$(RUN_INFO))),$(strip $(RUN_INFO_TEXT)))
+$(shell mkdir -p $(DERIVED))
+$(file >$(RUN_INFO),$(RUN_INFO_TEXT))
+endif
 
+## Participant id for `make participant`
 ID ?=
+## Folder to copy the participant from, for `make participant`
 FROM ?=
+## Set to 1 to replace an existing participant, for `make participant`
 REPLACE ?=
+export ID FROM REPLACE
 
 .SECONDEXPANSION:
 
-$(STATS_OUT) &: $(PARTICIPANT_INPUTS) $(STATS_SRC) $(CORE_SRC) \
-    $$(filter $(DERIVED)/simulated/%,$$(ALL_TARGETS)) | $(INSTALLED)
+$(STATS_OUT) &: $(PARTICIPANT_INPUTS) $(STATS_SRC) $(wildcard $(CLF_SUMMARY)) \
+    $$(filter $(CLF_SUMMARY) $(DERIVED)/simulated/%,$$(ALL_TARGETS)) | $(INSTALLED)
 	$(PY) -m analysis stats --real $(PARTICIPANTS) --simulated $(SIM_PARTICIPANTS) \
-	  --out $(STUDY_STATS)
+	  --classifier $(CLF_SUMMARY) --out $(STUDY_STATS)
 
 $(STUDY_FIGURES): $(STATS_OUT) $(FIGURES_SRC) | $(INSTALLED)
 	$(PY) -m analysis figures --stats $(STUDY_STATS) --out $(@D)
 
-$(STUDY_REPORT): $(STATS_OUT) $(STUDY_FIGURES) $(REPORT_SRC) \
+$(STUDY_REPORT): $(STATS_OUT) $(STUDY_FIGURES) $(REPORT_SRC) $(RUN_INFO) \
     $(wildcard $(REPORT_ARTIFACTS)) $$(filter $(REPORT_ARTIFACTS),$$(ALL_TARGETS)) | $(INSTALLED)
-	$(PY) -m analysis report --reports $(REPORTS) --out $@
+	$(PY) -m analysis report --reports $(REPORTS) --run-info $(RUN_INFO) --out $@
 
 # Executed copy of the jupytext notebook; written under a temporary name, then renamed.
-$(STUDY_NOTEBOOK): notebooks/study_analysis.py $(STATS_OUT) $(STUDY_FIGURES) \
-    $(ANALYSIS_SRC) | $(INSTALLED)
+$(STUDY_NOTEBOOK): notebooks/study_analysis.py $(NB_STUDY_SRC) $(STATS_OUT) $(STUDY_FIGURES) \
+    | $(INSTALLED)
 	mkdir -p $(@D)
 	$(VENV)/bin/jupytext --quiet --to ipynb -o $(@D)/study_analysis.ipynb $<
 	$(VENV)/bin/jupyter nbconvert --log-level=WARN --to html --execute \
@@ -66,10 +71,12 @@ study-figures: $(STUDY_FIGURES) ## Study figures under reports/figures/study_*.p
 report: $(STUDY_REPORT) ## The study report reports/study_report.html (re-renders on new data)
 study-notebook: $(STUDY_NOTEBOOK) ## Execute notebooks/study_analysis.py into reports/notebooks/
 
+# ID is checked by Make first (one line, exit 2); ID and FROM reach the command only through
+# the environment, quoted, so no value can run a shell command.
 participant: $(INSTALLED) ## Add a participant: make participant ID=p6 FROM=folder [REPLACE=1]
-	@if [ -z '$(ID)' ] || [ -z '$(FROM)' ]; then \
-	  echo "usage: make participant ID=<id> FROM=<folder> [REPLACE=1]" >&2; exit 2; fi
-	$(PY) -m analysis participant add --id '$(ID)' --from '$(FROM)' \
-	  --root $(PARTICIPANTS) $(if $(REPLACE),--replace)
+	$(if $(and $(ID),$(FROM)),,$(error usage: make participant ID=<id> FROM=<folder> [REPLACE=1]))
+	$(call check_word,ID,$(ID))
+	$(PY) -m analysis participant add --id "$$ID" --from "$$FROM" \
+	  --root $(PARTICIPANTS) $${REPLACE:+--replace}
 
 ALL_TARGETS += $(STUDY_REPORT) $(STUDY_NOTEBOOK)

@@ -84,6 +84,10 @@ def ingest(paths: list[Path], out: Path, cfg: CropConfig = CropConfig(), salvage
     index = pd.concat([p.table for p in parts], ignore_index=True)
     index.insert(0, "row", np.arange(len(index), dtype=np.int64))
     index["label"] = index["label"].astype(np.int8)
+    if not index["valid"].any():
+        reasons = index["reason"].value_counts().head(3).to_dict()
+        raise UserError(f"ingest: none of the {len(index)} frames of {len(parts)} episode(s) "
+                        f"gives a valid hand crop (reasons: {reasons}); nothing written")
     digest = hashlib.sha256(frames.tobytes())
     digest.update(pd.util.hash_pandas_object(index, index=False).to_numpy().tobytes())
     summary = {"config": cfg.to_dict(), "episodes": [p.report for p in parts],

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
 from pathlib import Path
@@ -53,6 +54,38 @@ def _list(prof, families: tuple[str, ...]) -> None:
                   f"{weight_count(c):>11,}")
 
 
+def check_folds(prof, index):
+    """The profile with the protocols whose 2 folds the data allow, checked before any training.
+
+    Episodes that cannot be split (one episode per person) leave the person-wise folds, said
+    in one line; when neither split exists, a user error says what is needed.
+    """
+    from pipeline.windows import folds
+
+    ok, why = [], {}
+    for p in prof.protocols:
+        try:
+            folds(index, p)
+            ok.append(p)
+        except UserError as exc:
+            why[p] = str(exc)
+    if not ok:
+        if "person" not in prof.protocols:
+            try:
+                folds(index, "person")
+                ok = ["person"]
+            except UserError:
+                pass
+        if not ok:
+            raise UserError(f"{next(iter(why.values()))}; 2-fold cross-validation needs 2 "
+                            "episodes of each person (by episode) or 2 people (by person)")
+    if tuple(ok) != prof.protocols:
+        print(f"grid: {'; '.join(why.values())}: running {' and '.join(ok)}-wise folds only",
+              file=sys.stderr)
+        prof = dataclasses.replace(prof, protocols=tuple(ok))
+    return prof
+
+
 def run(args: argparse.Namespace) -> int:
     prof = load_classifier_profile(args.profile)
     families = FAMILIES if args.model == "all" else (args.model,)
@@ -77,6 +110,7 @@ def run(args: argparse.Namespace) -> int:
     from pipeline.classify.study import run_study
 
     data = load_hands(args.hands)
+    prof = check_folds(prof, data.index)
     work = args.work or Path("dataset/derived/grid") / Path(prof.name).stem
     with dask_client(args.scheduler, args.workers, args.connect_timeout) as client:
         summary = run_study(prof, families, data, work, args.tables, args.models, client,

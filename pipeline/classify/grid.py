@@ -79,9 +79,9 @@ def load_classifier_profile(name: str) -> ClassifierProfile:
         raise UserError(f"profile {name!r} classifier: unknown keys {sorted(unknown)}")
     protocols = tuple(sec.get("protocols", PROTOCOLS))
     bad = [p for p in protocols if p not in PROTOCOLS]
-    if bad or not protocols or protocols[0] != "episode":
+    if bad or not protocols or len(set(protocols)) != len(protocols):
         raise UserError(f"profile {name!r} classifier.protocols = {list(protocols)}; expected "
-                        f"'episode' first, then optionally 'person'")
+                        f"one or both of {', '.join(PROTOCOLS)} (the first ranks the grid)")
     base_train = dict(sec.get("train", {}))
     grids = {}
     for fam in FAMILIES:

@@ -63,7 +63,7 @@ def run_study(prof: ClassifierProfile, families: tuple[str, ...], data: HandsDat
     for f in families:
         frames[f] = aggregate([recs[c.cid] for c in cells[f]], prof.protocols)
         by_id.update({c.config.cid: c.config for c in cells[f]})
-    best = {f: _best(frames[f], by_id) for f in families}
+    best = {f: _best(frames[f], by_id, prof.protocols[0]) for f in families}
 
     # phase 2: sequence-length study of the best LRCN, final models of both families
     phase2: list[Cell] = []

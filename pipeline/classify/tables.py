@@ -58,7 +58,7 @@ def aggregate(records: list[dict[str, Any]], protocols: tuple[str, ...]) -> pd.D
     cols = ["cid", "F", "S", "D", "P", "weights", "n"] + [
         f"{m}{_suffix(p)}" for p in protocols for m in ("accuracy", "loss")] + [
         "failed_cells", "complete"]
-    return rank(pd.DataFrame(rows, columns=cols))
+    return rank(pd.DataFrame(rows, columns=cols), protocols[0])
 
 
 def rank(df: pd.DataFrame, protocol: str = "episode") -> pd.DataFrame:
@@ -70,8 +70,9 @@ def rank(df: pd.DataFrame, protocol: str = "episode") -> pd.DataFrame:
 
 
 def table_columns(protocols: tuple[str, ...]) -> list[str]:
-    return ["F", "S", "D", "P", "weights", "accuracy", "loss"] + [
-        f"{m}{_suffix(p)}" for p in protocols if p != "episode" for m in ("accuracy", "loss")]
+    """Paper columns, then accuracy and loss of each protocol (the ranking one first)."""
+    return ["F", "S", "D", "P", "weights"] + [
+        f"{m}{_suffix(p)}" for p in protocols for m in ("accuracy", "loss")]
 
 
 def top_table(df: pd.DataFrame, protocols: tuple[str, ...], k: int) -> pd.DataFrame:

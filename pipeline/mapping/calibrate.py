@@ -207,18 +207,26 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _update_index(folder: Path, maps: dict[str, PoseMap]) -> None:
-    """Merge this run's maps into ``<maps>/index.json`` (participant -> file, verdict)."""
+    """Write ``<maps>/index.json`` listing exactly this run's maps (participant -> file, verdict).
+
+    The maps of an earlier run that this run did not fit again are removed with their entry,
+    so that the folder and its index say the same thing.
+    """
     path = folder / "index.json"
-    index: dict[str, Any] = {}
+    old: dict[str, Any] = {}
     if path.is_file():
         try:
-            index = json.loads(path.read_text()).get("maps", {})
+            old = json.loads(path.read_text()).get("maps", {})
         except (json.JSONDecodeError, AttributeError):
-            index = {}
-    for pid, pm in maps.items():
-        index[pid] = {"file": f"{pid}.json", "session": pm.session,
-                      "accepted": pm.qa_accepted, "kernel": pm.tps.kernel}
+            old = {}
+    index = {pid: {"file": f"{pid}.json", "session": pm.session, "accepted": pm.qa_accepted,
+                   "kernel": pm.tps.kernel} for pid, pm in maps.items()}
     write_json(path, {"maps": dict(sorted(index.items()))})
+    for pid, entry in old.items():
+        if pid not in index and isinstance(entry, dict):
+            stale = folder / Path(str(entry.get("file", ""))).name
+            if stale.suffix == ".json" and stale.name != "index.json":
+                stale.unlink(missing_ok=True)
 
 
 def _write_reports(args: argparse.Namespace, records: dict[str, list[dict[str, Any]]],

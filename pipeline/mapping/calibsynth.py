@@ -188,9 +188,11 @@ def _write_one(person: Any, attempt: dict[str, Any], cfg: MappingConfig,
 def synthesize(out: Path, cfg: MappingConfig, n_people: int, seed: int,
                jobs: int = 1) -> dict[str, Any]:
     """Write every planned session into ``out``; returns (and writes) the manifest."""
+    from pipeline.generated import previous_files, remove_stale
     from pipeline.synth.people import sample_people
 
     out.mkdir(parents=True, exist_ok=True)
+    before = previous_files(out, MANIFEST, "sessions")
     people = sample_people(n_people, seed)
     tasks = [(p, a) for p in people for a in plan_attempts(p, cfg.synth)]
     if jobs > 1 and len(tasks) > 1:
@@ -203,6 +205,7 @@ def synthesize(out: Path, cfg: MappingConfig, n_people: int, seed: int,
                 "config": asdict(cfg.synth), "mirror": cfg.mirror,
                 "people": [asdict(p) for p in people], "sessions": sessions}
     write_json(out / MANIFEST, manifest)
+    remove_stale(out, before, {s["file"] for s in sessions})
     return manifest
 
 

@@ -133,19 +133,23 @@ def _power(args: argparse.Namespace) -> int:
     drawn = max([natural_index(p) for p in cohort["participants"]]
                 + [natural_index(e["id"]) for e in cohort["excluded"]])
     extra = max(cfg.power_pool - len(people), 0)
-    pool = trials
+    records: list[dict[str, Any]] = []
+    excluded: list[Any] = []
+    extra_trials = pd.DataFrame(columns=trials.columns)
     if extra:
         res = _resources(args, cfg)
         records, excluded = draw_cohort(extra, res, cfg.jobs, start=drawn)
         rows = [{"participant": r["id"], "source": "simulated", **t}
                 for r in records for t in r["trials"]]
         extra_trials = pd.DataFrame(rows)
-        pool = pd.concat([trials, extra_trials[trials.columns]], ignore_index=True)
-        with atomic_path(args.cohort / "pool" / "trials.csv", suffix=".csv") as tmp:
-            extra_trials.to_csv(tmp, index=False)
-        write_json(args.cohort / "pool" / "pool.json",
-                   {"participants": [r["id"] for r in records], "excluded": excluded,
-                    "seed": cfg.seed, "profile": args.profile})
+    pool = (pd.concat([trials, extra_trials[trials.columns]], ignore_index=True) if extra
+            else trials)
+    # the pool files are declared outputs of this command: written on every run, even empty
+    with atomic_path(args.cohort / "pool" / "trials.csv", suffix=".csv") as tmp:
+        extra_trials.to_csv(tmp, index=False)
+    write_json(args.cohort / "pool" / "pool.json",
+               {"participants": [r["id"] for r in records], "excluded": excluded,
+                "seed": cfg.seed, "profile": args.profile})
     rows, doc = power_analysis(pool, tuple(cfg.power_n), cfg.power_reps, cfg.alpha,
                                cfg.target_power, cfg.seed)
     rows = [{"hand_source": cfg.hand_source, **r} for r in rows]

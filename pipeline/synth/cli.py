@@ -14,6 +14,8 @@ import numpy as np
 
 from pipeline.atomic import write_json
 from pipeline.episode import write_episode
+from pipeline.errors import UserError
+from pipeline.generated import previous_files, remove_stale
 from pipeline.profiles import profile_section
 from pipeline.synth.episodes import GENERATOR, SynthConfig, generate_episode
 from pipeline.synth.people import Person, sample_people
@@ -42,7 +44,11 @@ def _one(person: Person, index: int, cfg: SynthConfig, out: Path) -> dict:
 
 def synthesize(out: Path, cfg: SynthConfig, seed: int, jobs: int = 1) -> dict:
     """Write every episode of the dataset into ``out`` and return the manifest."""
+    if cfg.n_people < 1 or cfg.episodes_per_person < 1:
+        raise UserError(f"synth: expected at least 1 person and 1 episode per person, got "
+                        f"{cfg.n_people} people x {cfg.episodes_per_person} episodes")
     out.mkdir(parents=True, exist_ok=True)
+    before = previous_files(out, MANIFEST, "episodes")
     people = sample_people(cfg.n_people, seed)
     tasks = [(p, e) for p in people for e in range(cfg.episodes_per_person)]
     t0 = time.perf_counter()
@@ -57,6 +63,7 @@ def synthesize(out: Path, cfg: SynthConfig, seed: int, jobs: int = 1) -> dict:
                 "total_frames": sum(r["frames"] for r in results),
                 "seconds": round(time.perf_counter() - t0, 1)}
     write_json(out / MANIFEST, manifest)
+    remove_stale(out, before, {r["file"] for r in results})
     return manifest
 
 

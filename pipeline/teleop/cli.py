@@ -9,6 +9,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 from typing import Any
@@ -26,8 +27,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--replay", type=Path, metavar="EPISODE.mcap",
                      help="replay a recorded 'hands' episode")
-    p.add_argument("--map", type=Path, required=True, metavar="MAP.json",
-                   help="participant's map file (python -m pipeline calibrate)")
+    maps = p.add_mutually_exclusive_group(required=True)
+    maps.add_argument("--map", type=Path, metavar="MAP.json",
+                      help="participant's map file (python -m pipeline calibrate)")
+    maps.add_argument("--maps", type=Path, metavar="DIR",
+                      help="folder of maps (python -m pipeline calibrate --maps DIR): the map "
+                           "of the replayed episode's participant")
     p.add_argument("--classifier", type=Path, required=True, metavar="MODEL",
                    help="hand-state model (.safetensors beside its .json)")
     p.add_argument("--mapping", choices=MAPPINGS, default=None,
@@ -49,6 +54,23 @@ def sidecar(out: Path, kind: str) -> Path:
     return out.with_name(f"{out.stem}.{kind}.json")
 
 
+def map_of(maps: Path, participant: str | None) -> Path:
+    """The map file of ``participant`` in a calibrate ``--maps`` folder (listed in index.json)."""
+    if not participant:
+        raise UserError(f"--maps {maps}: the source names no participant; give --map FILE")
+    index = maps / "index.json"
+    try:
+        listed = json.loads(index.read_text(encoding="utf-8")).get("maps", {})
+    except (OSError, ValueError, AttributeError):
+        raise UserError(f"{index}: missing or unreadable; run python -m pipeline calibrate "
+                        f"--maps {maps} first") from None
+    if participant not in listed:
+        raise UserError(f"{maps}: no map of participant {participant!r} (maps of "
+                        f"{', '.join(sorted(listed)) or 'nobody'}); calibrate {participant} "
+                        "first")
+    return maps / str(listed[participant]["file"])
+
+
 def open_source(args: argparse.Namespace) -> FrameSource:
     """The frame source the arguments ask for (a live driver would be chosen here)."""
     return ReplaySource(args.replay, realtime=args.realtime, speed=args.speed)
@@ -61,6 +83,8 @@ def run(args: argparse.Namespace) -> int:
     which = args.mapping or cfg.mapping
     # everything that can be refused is checked before the first frame
     source = open_source(args)
+    if args.map is None:
+        args.map = map_of(args.maps, source.participant)
     classifier = load_classifier(args.classifier, cfg)
     loaded = load_mapping(args.map, which, force=args.force, profile=args.profile)
     if source.participant and source.participant != loaded.participant:

@@ -73,16 +73,26 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="model file (.safetensors with its .json beside)")
     p.add_argument("--hands", type=Path, default=Path("dataset/derived/hands"),
                    help="ingested hand crops")
-    p.add_argument("--episode", required=True, help="episode as PARTICIPANT_EPISODE, e.g. syn01_e1")
+    which = p.add_mutually_exclusive_group(required=True)
+    which.add_argument("--episode", help="episode as PARTICIPANT_EPISODE, e.g. syn01_e1")
+    which.add_argument("--first-episode", action="store_true",
+                       help="the first episode of the hand dataset (whatever its ids)")
     p.add_argument("--out", type=Path, required=True, help="output .rrd")
 
 
 def run(args: argparse.Namespace) -> int:
-    participant, sep, episode = args.episode.partition("_")
-    if not sep:
-        raise UserError(f"--episode {args.episode!r}: expected PARTICIPANT_EPISODE like syn01_e1")
-    model = load_model(args.model)
     data = load_hands(args.hands)
+    if args.first_episode:
+        if data.index.empty:
+            raise UserError(f"{args.hands}: the hand dataset holds no frames")
+        participant, episode = (str(x) for x in data.index.iloc[0][["participant", "episode"]])
+        args.episode = f"{participant}_{episode}"
+    else:
+        participant, sep, episode = args.episode.partition("_")
+        if not sep:
+            raise UserError(f"--episode {args.episode!r}: expected PARTICIPANT_EPISODE like "
+                            "syn01_e1")
+    model = load_model(args.model)
     table, crops = episode_predictions(model, data.frames, data.index, participant, episode)
     out = log_predictions(table, crops, args.out, args.episode)
     labelled = table[table["label"] >= 0]

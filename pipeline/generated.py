@@ -1,0 +1,43 @@
+"""Folders that a generator owns: the files it wrote last time are listed in its manifest.
+
+A generator (``synth``, ``calibration-synth``) writes exactly the files of this run: before
+writing it checks that the folder holds only files its previous manifest lists (anything else
+may be someone's recording, so it stops instead of deleting it), and afterwards it removes the
+previous run's files that this run did not write again, so that a glob of the folder is
+exactly the new manifest.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from pipeline.errors import UserError
+
+
+def previous_files(out: Path, manifest: str, list_key: str) -> set[str]:
+    """Names of the ``*.mcap`` files in ``out``, after checking its manifest lists them all."""
+    present = {p.name for p in out.glob("*.mcap")}
+    listed: set[str] = set()
+    path = out / manifest
+    if path.is_file():
+        try:
+            listed = {str(e["file"]) for e in json.loads(path.read_text())[list_key]}
+        except (ValueError, KeyError, TypeError):
+            raise UserError(f"{path}: unreadable manifest; remove the folder {out} or choose "
+                            "another --out") from None
+    foreign = sorted(present - listed)
+    if foreign:
+        more = f" and {len(foreign) - 3} more" if len(foreign) > 3 else ""
+        raise UserError(f"{out}: holds episodes this generator did not write "
+                        f"({', '.join(foreign[:3])}{more}); choose another --out (your own "
+                        "recordings belong in dataset/recordings/)")
+    return present
+
+
+def remove_stale(out: Path, before: set[str], written: set[str]) -> list[str]:
+    """Delete the files of ``before`` that this run did not write; returns their names."""
+    stale = sorted(before - written)
+    for name in stale:
+        (out / name).unlink(missing_ok=True)
+    return stale
