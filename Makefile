@@ -81,7 +81,7 @@ help: ## List the targets in stage order, then the variables
 install: $(INSTALLED) ## Create .venv and install the project with pinned dependencies
 
 notices: ## Say which stages this run skips, and why
-	@$(foreach n,$(NOTICES),echo $(call shell_quote,$(n));)
+	@$(foreach n,$(NOTICES),echo $(call shell_quote,$(call notice_text,$(n)));) true
 
 all: $(INSTALLED) $(ALL_TARGETS) notices ## Run every stage on PROFILE (default quick)
 

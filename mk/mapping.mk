@@ -53,7 +53,7 @@ ifeq ($(MAPPING_ON),1)
 ALL_TARGETS += $(MAPS)/index.json $(MAPPING_OUT)/qa.csv $(MAPPING_OUT)/napm_vs_tps.json \
   $(MAPPING_OUT)/napm_vs_tps.csv $(MAPPING_OUT)/napm_vs_tps.md $(MAPPING_FIGURE)
 else
-NOTICES += mapping: skipped: no calibration sessions in $(CALIBRATION)/ (record them as \
-  docs/mapping.md says, or set CALIBRATION=DIR)
+NOTICES += $(call notice,mapping: skipped: no calibration sessions in $(CALIBRATION)/ \
+  (record them as docs/mapping.md says or set CALIBRATION=DIR))
 endif
 BENCH_TARGETS += bench/results/tps.json

@@ -26,9 +26,10 @@ REPORT_ARTIFACTS := $(addprefix $(REPORTS)/,tables/cnn_top10.csv tables/lrcn_top
   simulation/power.csv simulation/power.json simulation/summary.json)
 # What the report says about the data this run used (rewritten only when it changes).
 RUN_INFO := $(DERIVED)/run.json
-RUN_INFO_TEXT := {"dataset": "$(if $(USER_DATA),user,synthetic)", "episodes": \
+RUN_INFO_TEXT := {"dataset": "$(if $(USER_DATA),user,synthetic)", "calibration": \
+  "$(CALIBRATION)", "episodes": \
   "$(EPISODES)", "profile": "$(PROFILE)", "seed": "$(SEED)", "skipped": [$(foreach \
-  n,$(NOTICES),"$(subst ",',$(strip $(n)))",) null]}
+  n,$(NOTICES),"$(subst ",',$(call notice_text,$(n)))",) null]}
 ifneq ($(strip $(file <$(RUN_INFO))),$(strip $(RUN_INFO_TEXT)))
 $(shell mkdir -p $(DERIVED))
 $(file >$(RUN_INFO),$(RUN_INFO_TEXT))

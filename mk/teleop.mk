@@ -31,7 +31,7 @@ bench/results/teleop.json: bench/teleop.py $(BENCH_TELEOP_SRC) $(TELEOP_INPUTS) 
 ifeq ($(MAPPING_ON),1)
 ALL_TARGETS += $(TELEOP_ALL)
 else
-NOTICES += teleop: skipped: the replay needs a map of the episode's participant, and there \
-  are no calibration sessions
+NOTICES += $(call notice,teleop: skipped: the replay needs a map of the episode's \
+  participant and there are no calibration sessions)
 endif
 BENCH_TARGETS += bench/results/teleop.json

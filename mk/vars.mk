@@ -15,6 +15,9 @@ check_word = $(if $(call _drop,$(call _visible,$(2)),$(_word_chars)),$(error $(1
 # $(call check_path,NAME,VALUE): a path without spaces, quotes or shell characters
 check_path = $(if $(call _drop,$(call _visible,$(2)),$(_path_chars)),$(error $(1)=$(2): \
   expected a path of letters, digits and _ - . / + @ ~ = only))
+# Notices (stages skipped, and why) are kept as one word each: $(call notice,TEXT)
+notice = $(subst $(space),^,$(strip $(1)))
+notice_text = $(subst ^,$(space),$(1))
 # $(call shell_quote,TEXT): TEXT as one single-quoted shell word
 shell_quote = '$(subst ','\'',$(1))'
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import html
 import json
 import re
 import subprocess
@@ -9,23 +10,34 @@ import sys
 
 import numpy as np
 import pytest
-from _fixtures_analysis import PAPER_ROOT, REPO, complete_trials, write_participant
+from _fixtures_analysis import PAPER_ROOT, REPO, complete_trials, copy_paper, write_participant
 
-from analysis import figures, report, stats
+from analysis import figures, report, report_sections, stats
 from analysis.participants import load_root
 
-SECTIONS = ["dataset", "trials", "stats", "figures", "classifier", "mapping", "simulation",
-            "paper"]
+SECTIONS = ["overview", "dataset", "trials", "stats", "figures", "classifier", "mapping",
+            "simulation", "paper"]
 
 
 def _missing(page: str) -> list[str]:
     return re.findall(r'data-missing="1">([^<]*)<', page)
 
 
-@pytest.fixture(scope="module")
-def reports(tmp_path_factory):
-    """reports/ with this area's stats and figures and a few fake artifacts of other stages."""
-    tmp = tmp_path_factory.mktemp("fixture")
+CLF_SUMMARY = {
+    "profile": "quick",
+    "protocols": {p: {"cnn": {"cid": "cnn_a", "accuracy": 97.1234, "loss": 0.12},
+                      "lrcn": {"cid": "lrcn_b", "accuracy": acc, "loss": 0.05},
+                      "baseline": {"accuracy": 70.5}, "lrcn_beats_cnn": acc > 97.1234}
+                  for p, acc in (("episode", 98.765), ("person", 90.0))},
+    "seqlen": [{"sequence_len": 15, "accuracy": 98.765, "loss": 0.05},
+               {"sequence_len": 10, "accuracy": 97.5, "loss": 0.06},
+               {"sequence_len": 5, "accuracy": 96.12, "loss": 0.07}],
+    "grid": {"cnn": {"configs": 16}, "lrcn": {"configs": 8}},
+    "config": {"grids": {"cnn": {"train": {"epochs": 3}}, "lrcn": {"train": {"epochs": 2}}}},
+}
+
+
+def _sim_root(tmp):
     sim_root = tmp / "sim"
     rng = np.random.default_rng(0)
     for i in range(1, 5):
@@ -34,35 +46,47 @@ def reports(tmp_path_factory):
                           likert=f"mapping,question,answer\nNA-PM,Q1,{4 + i % 2}\n"
                                  f"TPS-PM,Q1,{2 + i % 3}\nNA-PM,Q2,4\nTPS-PM,Q2,{1 + i % 2}\n",
                           mapping_order=["TPS-PM", "NA-PM"] if i % 2 else ["NA-PM", "TPS-PM"])
+    return sim_root
+
+
+@pytest.fixture(scope="module")
+def reports(tmp_path_factory):
+    """reports/ with this area's stats and figures and a few records of other stages."""
+    tmp = tmp_path_factory.mktemp("fixture")
     rep = tmp / "reports"
+    (rep / "tables").mkdir(parents=True)
+    (rep / "tables" / "classifier_summary.json").write_text(json.dumps(CLF_SUMMARY))
     res = stats.compute(load_root(PAPER_ROOT, source="real"),
-                        load_root(sim_root, source="simulated"))
+                        load_root(_sim_root(tmp), source="simulated"),
+                        classifier=rep / "tables" / "classifier_summary.json")
     stats.write(res, rep / "stats")
     figures.make_figures(rep / "stats", rep / "figures")
-    (rep / "tables").mkdir()
     (rep / "tables" / "cnn_top10.csv").write_text(
         "F,S,D,P,weights,accuracy,loss\n"
         '"[[5, 5], [5, 5]]",32,"[120, 80]","[0.5, 0.5]",347466,97.1234,0.12\n'
         '"[[5, 5], [3, 3]]",64,"[160, 0]","[0.5, 0.5]",1063074,96.0001,<script>x</script>\n')
     (rep / "tables" / "lrcn_seqlen.csv").write_text(
-        "sequence_len,accuracy,loss\n15,0.98765,0.05\n10,0.975,0.06\n5,0.9612,0.07\n")
-    (rep / "tables" / "classifier_summary.json").write_text(json.dumps(
-        {"best": {"cnn": {"accuracy": 97.1234, "weights": 347466},
-                  "lrcn": {"accuracy": 98.1}},
-         "folds": [{"fold": 0, "acc": 0.97}, {"fold": 1, "acc": 0.96}]}))
+        "sequence_len,accuracy,loss\n15,98.765,0.05\n10,97.5,0.06\n5,96.12,0.07\n")
     (rep / "mapping").mkdir()
-    (rep / "mapping" / "qa.csv").write_text("participant,verdict,score\nsyn01,accept,0.93\n"
-                                            "syn02,reject,0.41\n")
+    long_msg = "the keyposes 3 and 4 are closer than the minimum separation of 0.02 m"
+    (rep / "mapping" / "qa.csv").write_text("participant,verdict,message\nsyn01,accept,\n"
+                                            + "".join(f"syn{i:02d},reject,{long_msg}\n"
+                                                      for i in range(2, 20)))
     (rep / "mapping" / "napm_vs_tps.json").write_text("not json {")
     import matplotlib.pyplot as plt
 
     plt.imsave(rep / "figures" / "napm_vs_tps.png", np.eye(4))
+    (tmp / "run.json").write_text(json.dumps({
+        "dataset": "synthetic", "episodes": "dataset/derived/episodes",
+        "calibration": "dataset/derived/calibration", "profile": "quick", "seed": "0",
+        "skipped": [None]}))
     return rep
 
 
 @pytest.fixture(scope="module")
 def page(reports):
-    ctx = report.write_report(reports, reports / "study_report.html")
+    ctx = report.write_report(reports, reports / "study_report.html",
+                              reports.parent / "run.json")
     assert ctx["n_missing"] == len(_missing((reports / "study_report.html").read_text()))
     return (reports / "study_report.html").read_text()
 
@@ -83,25 +107,26 @@ def test_missing_stages_are_marked_missing_with_their_make_target(page):
     present = ["cnn_top10.csv", "lrcn_seqlen.csv", "classifier_summary.json", "qa.csv",
                "napm_vs_tps.png"]
     assert not [m for m in missing if any(p in m for p in present)]
-    # paper vs this run: the best LRCN accuracy is missing, not a number
-    row = re.search(r"<td>best accuracy \(%\), 7.1, Table 2</td>(.*?)</tr>", page, re.S)
-    assert "missing (run make reports/tables/lrcn_top10.csv)" in row.group(1)
 
 
 def test_other_stages_tables_are_rendered_generically(page):
     assert "97.1234" in page and "347466" in page  # cnn_top10.csv cells
     assert "syn02" in page and "reject" in page  # qa.csv
-    assert "best.cnn.accuracy" in page  # nested JSON flattened
     assert "&lt;script&gt;" in page and "<script>x" not in page  # escaped
     assert page.count("data:image/png;base64,") >= 5  # study figures + napm_vs_tps.png
 
 
-def test_paper_vs_this_run_reads_the_artifacts(page):
-    row = re.search(r"<td>best accuracy \(%\), 7.1, Table 1</td>(.*?)</tr>", page, re.S)
+def test_paper_vs_this_run_renders_the_stats_record(page, reports):
+    rec = json.loads((reports / "stats" / "paper_vs_run.json").read_text())
+    by_q = {r["quantity"]: r for r in rec["rows"]}
+    assert by_q["best accuracy (%), 7.1, Table 1"]["this_run"].startswith("97.1234")
+    assert by_q["LRCN accuracy (%) at sequence length 15, 7.1, Table 3"]["this_run"] == \
+        "98.7650"
+    row = re.search(r"<td[^>]*>best accuracy \(%\), 7.1, Table 1</td>(.*?)</tr>", page, re.S)
     assert "96.5349" in row.group(1) and "97.1234" in row.group(1)
     row = re.search(r"sequence length 15, 7.1, Table 3</td>(.*?)</tr>", page, re.S)
-    assert "98.7225" in row.group(1) and "98.7650" in row.group(1)  # fraction shown in %
-    row = re.search(r"<td>t-test p .*?</td>(.*?)</tr>", page, re.S)
+    assert "98.7225" in row.group(1) and "98.7650" in row.group(1)
+    row = re.search(r"<td[^>]*>t-test p .*?</td>(.*?)</tr>", page, re.S)
     assert "0.899" in row.group(1) and "0.89955" in row.group(1)
     assert "the printed row is the median" in page
 
@@ -124,6 +149,7 @@ def test_report_without_any_artifact_shows_no_numbers(tmp_path):
     rep.mkdir()
     ctx = report.write_report(rep, rep / "study_report.html")
     page = (rep / "study_report.html").read_text()
+    assert "rendered outside make" in page  # no run record: the data are not claimed
     for sid in SECTIONS:
         assert f'<section id="{sid}">' in page
     assert "missing (run make study-stats)" in _missing(page)
@@ -153,16 +179,75 @@ def test_figures_manifest_and_likert_by_source(reports):
 
 def test_classifier_comparison_table_reads_the_summary(tmp_path):
     (tmp_path / "tables").mkdir()
-    summary = {"protocols": {p: {"cnn": {"cid": "cnn_a", "accuracy": 91.25, "loss": 0.2},
-                                 "lrcn": {"cid": "lrcn_b", "accuracy": acc, "loss": 0.1},
-                                 "baseline": {"accuracy": 70.5}, "lrcn_beats_cnn": acc > 91.25}
-                             for p, acc in (("episode", 93.5), ("person", 90.0))}}
-    (tmp_path / "tables" / "classifier_summary.json").write_text(json.dumps(summary))
-    sec = report.classifier_section(tmp_path)
-    first = sec.blocks[0]
+    (tmp_path / "tables" / "classifier_summary.json").write_text(json.dumps(CLF_SUMMARY))
+    sec = report_sections.classifier_section(report_sections.Inputs(tmp_path))
+    first = next(b for b in sec.blocks if b.kind == "table")
     assert first.title == "CNN vs LRCN vs baseline"
-    for cell in ("91.2500", "93.5000", "90.0000", "70.5000", "lrcn_b", ">yes<", ">no<"):
+    for cell in ("97.1234", "98.7650", "90.0000", "70.5000", "lrcn_b", ">yes<", ">no<"):
         assert cell in first.html
-    # without a summary there is no comparison, only the artifacts marked missing
-    empty = report.classifier_section(tmp_path / "nowhere")
-    assert all(b.kind == "missing" for b in empty.blocks)
+    # without a summary there is no comparison, only the records marked missing
+    empty = report_sections.classifier_section(report_sections.Inputs(tmp_path / "nowhere"))
+    assert all(b.kind in ("missing", "note") for b in empty.blocks)
+
+
+def test_report_states_the_data_and_profile_of_its_results(page):
+    head, rest = page.split('<section id="dataset">')
+    assert "synthetic episodes (dataset/derived/episodes" in head
+    assert "profile quick (16 CNN configurations, 3 epoch(s) per cell" in head
+    for sid in ("classifier", "mapping"):
+        sec = page.split(f'<section id="{sid}">')[1].split("</section>")[0]
+        assert 'class="note"' in sec and "synthetic" in sec
+    assert page.count('class="data-source"') == len(SECTIONS) - 1  # all but the overview
+
+
+def test_paper_ttest_sentence_follows_the_computed_verdict(reports, tmp_path):
+    page = html.unescape((reports / "study_report.html").read_text())
+    assert "Paper's t-test reproduced:" in page
+    ref = stats.load_reference()
+    ref["ttest"]["p"] = 0.5  # a published value the data do not give
+    res = stats.compute(load_root(PAPER_ROOT, source="real"), [], ref=ref)
+    rep = tmp_path / "reports"
+    stats.write(res, rep / "stats")
+    assert res["paper"]["paper_ttest"]["reproduces_paper"] is False
+    report.write_report(rep, rep / "r.html")
+    other = html.unescape((rep / "r.html").read_text())
+    assert "Paper's t-test NOT reproduced:" in other and "Paper's t-test reproduced" not in other
+    assert "does not reproduce the paper" in other
+    row = re.search(r"<td[^>]*>t-test p .*?</td>(.*?)</tr>", other, re.S)
+    assert "not reproduced" in row.group(1)
+
+
+def test_wilcoxon_caption_takes_n_from_the_data(page):
+    # real: the paper's 5 participants; simulated fixture: 4
+    assert "is 0.0625 at n = 5" in page and "is 0.1250 at n = 4" in page
+    assert "with n = 5 the smallest" not in page
+
+
+def test_simulated_likert_carries_the_q1_caveat(page):
+    stats_part = page.split('<section id="stats">')[1].split("</section>")[0]
+    figs = page.split('<section id="figures">')[1].split("</section>")[0]
+    for part in (stats_part, figs):
+        assert "not evidence" in part and "response model" in part
+
+
+def test_paper_vs_run_says_it_uses_the_papers_participants_only(tmp_path):
+    root = tmp_path / "real"
+    copy_paper(root)
+    write_participant(root, "p6", trials=complete_trials())
+    res = stats.compute(load_root(root, source="real"), [])
+    rep = tmp_path / "reports"
+    stats.write(res, rep / "stats")
+    report.write_report(rep, rep / "r.html")
+    sec = (rep / "r.html").read_text().split('<section id="paper">')[1]
+    assert "Paper vs this run uses p1, p2, p3, p4, p5 only" in sec and "p6" in sec
+    # with p1-p5 alone there is no such note
+    only = stats.compute(load_root(PAPER_ROOT, source="real"), [])
+    assert only["paper_vs_run"]["notes"] == []
+
+
+def test_long_tables_fold_and_long_text_columns_wrap_by_sentence(page):
+    assert page.count("<details>") >= 2  # simulated participants' QA table, 19 rows
+    qa = page.split("Calibration QA verdicts")[1].split("</table>")[0]
+    assert "<details>" in qa and "<td class=long>the keyposes 3 and 4" in qa
+    paper = page.split('<section id="paper">')[1]
+    assert "<details>" not in paper  # the comparison is never folded
