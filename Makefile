@@ -72,9 +72,9 @@ include mk/data.mk mk/classifier.mk mk/mapping.mk mk/teleop.mk mk/simulate.mk mk
 help: ## List the targets in stage order, then the variables
 	@awk 'FNR == 1 { file = FILENAME } /^[a-zA-Z_-]+:.*## / { split($$0, a, ":.*## "); \
 	  if (!(a[1] in seen)) { seen[a[1]] = 1; printf "  \033[36m%-17s\033[0m %s\n", a[1], a[2] } }' \
-	  Makefile mk/data.mk mk/classifier.mk mk/mapping.mk mk/teleop.mk mk/simulate.mk mk/report.mk
+	  mk/data.mk mk/classifier.mk mk/mapping.mk mk/teleop.mk mk/simulate.mk mk/report.mk Makefile
 	@echo "variables (make VAR=value ...):"
-	@awk '/^## / { doc = substr($$0, 4); next } /^[A-Z_]+ [?:]?= / && doc != "" { \
+	@awk '/^## / { doc = substr($$0, 4); next } /^[A-Z_]+ [?:]?=( |$$)/ && doc != "" { \
 	  printf "  \033[36m%-17s\033[0m %s\n", $$1, doc } { doc = "" }' \
 	  Makefile mk/data.mk mk/classifier.mk mk/mapping.mk mk/teleop.mk mk/simulate.mk mk/report.mk
 

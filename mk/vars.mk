@@ -1,5 +1,11 @@
 # Checks of user variables, done by Make before any recipe runs a shell. Recipes never paste a
 # user variable into a shell string: the variables are exported and recipes read "$$NAME".
+# Values given on the command line or in the environment are recursive in Make, so that a
+# "$(shell ...)" inside one would run when it is referenced: take each user variable literally.
+literal = $(if $(filter command line environment,$(origin $(1))),$(eval override $(1) := \
+  $$(value $(1))))
+$(foreach v,PROFILE SEED EPISODES CALIBRATION ID FROM REPLACE,$(call literal,$(v)))
+
 empty :=
 space := $(empty) $(empty)
 comma := ,
