@@ -125,6 +125,15 @@ class Inputs:
             return f"synthetic calibration sessions ({cal}, python -m pipeline calibration-synth)"
         return f"your calibration sessions in {cal}"
 
+    def skipped(self, stage: str) -> str | None:
+        """The line saying why Make skipped ``stage`` in this run, or None."""
+        run = self.run if isinstance(self.run, dict) else {}
+        for name, line in zip(run.get("skipped_stages") or [], run.get("skipped") or [],
+                              strict=False):
+            if name == stage:
+                return str(line)
+        return None
+
     def profile_words(self) -> str:
         """The profile and what it trains, from the classifier summary's config."""
         c = self.classifier
@@ -214,14 +223,16 @@ def artifact_blocks(reports: Path, art: Artifact) -> list[Block]:
 def overview_section(inp: Inputs) -> Section:
     """What this run's results are made of, before any number."""
     sec = Section("overview", "What this report is made of")
-    sec.blocks.append(note(
-        f"Classifier results come from {inp.episodes_words()}, {inp.profile_words()}; the "
-        f"calibration QA and NA-PM vs TPS-PM from {inp.calibration_words()}. The paper's "
-        "numbers (Tables 1-3) come from real Kinect v2 recordings with the full grid; "
-        "compare them as a check of the method, not as a reproduction of its data."
-        if inp.synthetic is not False else
-        f"Classifier results come from {inp.episodes_words()}, {inp.profile_words()}; the "
-        f"calibration QA and NA-PM vs TPS-PM from {inp.calibration_words()}."))
+    mapping = ("no calibration results (the mapping stages were skipped)"
+               if inp.skipped("mapping") else
+               f"the calibration QA and NA-PM vs TPS-PM from {inp.calibration_words()}")
+    first = (f"Classifier results come from {inp.episodes_words()}, {inp.profile_words()}; "
+             f"{mapping}.")
+    if inp.synthetic is not False:
+        first += (" The paper's numbers (Tables 1-3) come from real Kinect v2 recordings with "
+                  "the full grid; compare them as a check of the method, not as a "
+                  "reproduction of its data.")
+    sec.blocks.append(note(first))
     sec.blocks.append(text(
         "Study statistics: the real participants are the paper's Table 4 (dataset/participants, "
         "transcribed) and any participant added with make participant; the simulated cohort "
@@ -491,6 +502,10 @@ def mapping_section(inp: Inputs) -> Section:
     sec = Section("mapping", "Calibration QA and NA-PM vs TPS-PM",
                   "Per-participant calibration verdicts and the comparison of the naive "
                   "affine and thin-plate-spline mappings.", data=inp.calibration_words())
+    why = inp.skipped("mapping")
+    if why:  # files under reports/mapping/ would be another run's: not shown
+        sec.blocks.append(missing("Calibration", why))
+        return sec
     if inp.synthetic is not False:
         sec.blocks.append(note(
             f"These verdicts and errors come from {inp.calibration_words()}: simulated people "

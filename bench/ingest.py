@@ -37,7 +37,7 @@ def decode_and_crop(paths: list[Path]) -> int:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--episodes", type=Path, default=Path("dataset/episodes"))
+    ap.add_argument("--episodes", type=Path, default=Path("dataset/derived/episodes"))
     ap.add_argument("--out", type=Path, default=Path("bench/results/ingest.json"))
     ap.add_argument("--limit", type=int, default=0, help="episodes to use (0 = all)")
     ap.add_argument("--repeats", type=int, default=2)

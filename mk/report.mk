@@ -29,7 +29,8 @@ RUN_INFO := $(DERIVED)/run.json
 RUN_INFO_TEXT := {"dataset": "$(if $(USER_DATA),user,synthetic)", "calibration": \
   "$(CALIBRATION)", "episodes": \
   "$(EPISODES)", "profile": "$(PROFILE)", "seed": "$(SEED)", "skipped": [$(foreach \
-  n,$(NOTICES),"$(subst ",',$(call notice_text,$(n)))",) null]}
+  n,$(NOTICES),"$(subst ",',$(call notice_text,$(n)))",) null], "skipped_stages": [$(foreach \
+  n,$(NOTICES),"$(firstword $(subst :, ,$(n)))",) null]}
 ifneq ($(strip $(file <$(RUN_INFO))),$(strip $(RUN_INFO_TEXT)))
 $(shell mkdir -p $(DERIVED))
 $(file >$(RUN_INFO),$(RUN_INFO_TEXT))

@@ -8,47 +8,14 @@ then says whether T is out of date.
 
 from __future__ import annotations
 
-import os
 import shutil
-import subprocess
 import time
 from pathlib import Path
 
 import pytest
-
-REPO = Path(__file__).resolve().parents[1]
-TREE = ("Makefile", "mk", "tools", "pipeline", "analysis", "bench", "notebooks",
-        "pyproject.toml", "constraints.txt", "dataset/participants")
-LAYOUT = ("dataset/derived/episodes", "dataset/derived/hands", "dataset/derived/models",
-          "dataset/derived/calibration", "dataset/derived/maps", "dataset/derived/simulated/pool",
-          *(f"reports/{d}" for d in ("rrd", "notebooks", "tables", "mapping", "figures",
-                                     "teleop", "simulation", "stats")))
-NO_INSTALL = ("-o", ".venv/.installed-stamp")
+from _fixtures_make import LAYOUT, REPO, copy_tree, make
 
 pytestmark = pytest.mark.skipif(shutil.which("make") is None, reason="GNU Make not installed")
-
-
-def make(root: Path, *args: str, check: bool = False) -> subprocess.CompletedProcess:
-    env = {k: v for k, v in os.environ.items() if not k.startswith("MAKE")}
-    r = subprocess.run(["make", "--no-print-directory", *NO_INSTALL, *args], cwd=root, env=env,
-                       capture_output=True, text=True, timeout=120)
-    if check:
-        assert r.returncode == 0, r.stdout + r.stderr
-    return r
-
-
-def copy_tree(dest: Path) -> Path:
-    for rel in TREE:
-        src = REPO / rel
-        if src.is_dir():
-            shutil.copytree(src, dest / rel, ignore=shutil.ignore_patterns("__pycache__",
-                                                                             "*.pyc"))
-        else:
-            (dest / rel).parent.mkdir(parents=True, exist_ok=True)
-            shutil.copy2(src, dest / rel)
-    (dest / ".venv").mkdir()
-    (dest / ".venv" / ".installed-stamp").touch()
-    return dest
 
 
 def up_to_date(root: Path) -> None:

@@ -4,7 +4,7 @@
 Public API (see docs/teleop.md)::
 
     from pipeline.teleop import ReplaySource, TeleopLoop, run_loop, TeleopBagWriter
-    source = ReplaySource("dataset/episodes/syn01_e1.mcap", realtime=True)
+    source = ReplaySource("dataset/derived/episodes/syn01_e1.mcap", realtime=True)
     loop = TeleopLoop(classifier, mapping, workspace, source.intrinsics, TeleopConfig())
     with TeleopBagWriter("out.mcap") as bag:
         result = run_loop(source, loop, [bag])
