@@ -71,8 +71,8 @@ def ttest_row(paper: dict[str, Any], ref: dict[str, Any]) -> dict[str, str]:
                 "paper.json paper_ttest")
 
 
-def classifier_rows(summary: dict[str, Any] | None, why: str,
-                    ref: dict[str, Any]) -> list[dict[str, str]]:
+def classifier_rows(summary: dict[str, Any] | None, why: str, ref: dict[str, Any],
+                    dataset: str = "data of this run") -> list[dict[str, str]]:
     """Best CNN, best LRCN and the sequence-length rows (episode protocol, as the paper)."""
     cl = ref["classifier"]
     src = "classifier_summary.json"
@@ -83,8 +83,7 @@ def classifier_rows(summary: dict[str, Any] | None, why: str,
         run_note = "not run: the data allow no folds by episode (person-wise folds only)"
     else:
         run_note = ""
-    data = (f"{summary.get('dataset_name') or 'this run'}'s data, profile "
-            f"{summary.get('profile')}" if summary else "")
+    data = f"profile {summary.get('profile')}" if summary else ""
     rows = []
     for key, fam in (("table1_best_cnn", "cnn"), ("table2_best_lrcn", "lrcn")):
         best = (ep or {}).get(fam)
@@ -92,7 +91,7 @@ def classifier_rows(summary: dict[str, Any] | None, why: str,
                            f"no complete {fam.upper()} configuration")
         rows.append(_row(f"best accuracy (%), {cl[key]['section']}",
                          _num(cl[key]["accuracy_pct"], 4), run,
-                         f"computed on {data}" if data and not run_note else "",
+                         f"{data}; {dataset}" if data and not run_note else "",
                          f"{src} protocols.episode.{fam}.accuracy"))
     seq = {int(r["sequence_len"]): r for r in (summary or {}).get("seqlen", [])
            if "sequence_len" in r}
@@ -106,12 +105,29 @@ def classifier_rows(summary: dict[str, Any] | None, why: str,
             run = _num(hit["accuracy"], 4)
         rows.append(_row(f"LRCN accuracy (%) at sequence length {r['n']}, "
                          f"{cl['table3_seqlen']['section']}", _num(r["accuracy_pct"], 4), run,
-                         "", f"{src} seqlen[].accuracy"))
+                         f"{data}; {dataset}" if data and not run_note else "",
+                         f"{src} seqlen[].accuracy"))
     return rows
 
 
+def dataset_words(run_info: Path | None) -> str:
+    """Which episodes the classifier was trained on, from the run record Make writes."""
+    run: Any = None
+    if run_info is not None and run_info.is_file():
+        try:
+            run = json.loads(run_info.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            run = None
+    if not isinstance(run, dict):
+        return "data of this run (no run record)"
+    if run.get("dataset") == "user":
+        return f"your recordings in {run.get('episodes')}, not the paper's"
+    return "synthetic episodes, not the paper's real recordings"
+
+
 def build(paper: dict[str, Any], likert: dict[str, Any], real_ids: list[str],
-          classifier: Path | None, ref: dict[str, Any]) -> dict[str, Any]:
+          classifier: Path | None, ref: dict[str, Any],
+          run_info: Path | None = None) -> dict[str, Any]:
     """The record: rows in ``COLUMNS`` order, the participants the comparison used, notes."""
     used = list(ref["table4"]["participants"])
     others = [p for p in real_ids if p not in used]
@@ -122,7 +138,7 @@ def build(paper: dict[str, Any], likert: dict[str, Any], real_ids: list[str],
     summary, why = read_classifier_summary(classifier)
     lk = likert.get("real", {})
     rows = [*table4_rows(paper, ref), ttest_row(paper, ref),
-            *classifier_rows(summary, why, ref),
+            *classifier_rows(summary, why, ref, dataset_words(run_info)),
             _row("Likert Q1/Q2 answers", "not published (boxplots only)",
                  "real participants: none (not invented)" if lk.get("status") == "absent"
                  else "see the Statistics section", "", "likert.json real")]

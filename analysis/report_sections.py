@@ -208,8 +208,9 @@ def artifact_blocks(reports: Path, art: Artifact) -> list[Block]:
             if scalars:
                 kv = pd.DataFrame([(k, fmt(v, 4)) for k, v in scalars], columns=["key", "value"])
                 blocks.append(table(kv, art.title, where))
-            for key, recs in records:
-                blocks.append(table(pd.DataFrame(recs), f"{art.title}: {key}", where))
+            for key, recs in records:  # raw lists of a record: folded, the summary stays open
+                blocks.append(table(pd.DataFrame(recs), f"{art.title}: {key}", where,
+                                    fold=True))
             return blocks or [text("(empty)", art.title)]
         if path.suffix == ".png":
             return [figure(path, art.title, where)]

@@ -465,7 +465,7 @@ def cohort_info(participants: list[Participant]) -> list[dict[str, Any]]:
 
 def compute(real: list[Participant], simulated: list[Participant],
             cfg: StatsConfig = StatsConfig(), ref: dict[str, Any] | None = None,
-            classifier: Path | None = None) -> dict[str, Any]:
+            classifier: Path | None = None, run_info: Path | None = None) -> dict[str, Any]:
     """All statistics as JSON-ready dicts keyed by output file stem, plus the outcomes table."""
     ref = ref or load_reference()
     cohorts = {"real": real, "simulated": simulated}
@@ -487,7 +487,7 @@ def compute(real: list[Participant], simulated: list[Participant],
                                     "only), and none were invented")
     paper = (paper_section(outs["real"], ref, cfg) if real else
              {"status": "missing", "reason": "no real participants found"})
-    vs_run = paper_vs_run.build(paper, likert, [p.id for p in real], classifier, ref)
+    vs_run = paper_vs_run.build(paper, likert, [p.id for p in real], classifier, ref, run_info)
     return {
         "summary": summary, "paired": paired, "likert": likert, "paper": paper,
         "paper_vs_run": vs_run,
@@ -525,6 +525,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--classifier", type=Path, default=None,
                         help="the classifier stage's classifier_summary.json, for the paper "
                              "vs run record (absent: its rows say missing)")
+    parser.add_argument("--run-info", type=Path, default=None,
+                        help="run.json written by Make (which episodes the classifier used)")
     parser.add_argument("--out", type=Path, default=Path("reports/stats"),
                         help="output folder (default reports/stats)")
 
@@ -535,7 +537,7 @@ def run(args: argparse.Namespace) -> int:
     if not real and not simulated:
         raise UserError(f"no participants under {args.real} or {args.simulated}: expected "
                         "folders <id>/participant.json (see docs/study.md)")
-    results = compute(real, simulated, classifier=args.classifier)
+    results = compute(real, simulated, classifier=args.classifier, run_info=args.run_info)
     for path in write(results, args.out):
         print(f"wrote {path}")
     paper = results["paper"]

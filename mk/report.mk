@@ -46,10 +46,10 @@ export ID FROM REPLACE
 
 .SECONDEXPANSION:
 
-$(STATS_OUT) &: $(PARTICIPANT_INPUTS) $(STATS_SRC) $(wildcard $(CLF_SUMMARY)) \
+$(STATS_OUT) &: $(PARTICIPANT_INPUTS) $(STATS_SRC) $(wildcard $(CLF_SUMMARY)) $(RUN_INFO) \
     $$(filter $(CLF_SUMMARY) $(DERIVED)/simulated/%,$$(ALL_TARGETS)) | $(INSTALLED)
 	$(PY) -m analysis stats --real $(PARTICIPANTS) --simulated $(SIM_PARTICIPANTS) \
-	  --classifier $(CLF_SUMMARY) --out $(STUDY_STATS)
+	  --classifier $(CLF_SUMMARY) --run-info $(RUN_INFO) --out $(STUDY_STATS)
 
 $(STUDY_FIGURES): $(STATS_OUT) $(FIGURES_SRC) | $(INSTALLED)
 	$(PY) -m analysis figures --stats $(STUDY_STATS) --out $(@D)

@@ -56,9 +56,14 @@ def reports(tmp_path_factory):
     rep = tmp / "reports"
     (rep / "tables").mkdir(parents=True)
     (rep / "tables" / "classifier_summary.json").write_text(json.dumps(CLF_SUMMARY))
+    (tmp / "run.json").write_text(json.dumps({
+        "dataset": "synthetic", "episodes": "dataset/derived/episodes",
+        "calibration": "dataset/derived/calibration", "profile": "quick", "seed": "0",
+        "skipped": [None], "skipped_stages": [None]}))
     res = stats.compute(load_root(PAPER_ROOT, source="real"),
                         load_root(_sim_root(tmp), source="simulated"),
-                        classifier=rep / "tables" / "classifier_summary.json")
+                        classifier=rep / "tables" / "classifier_summary.json",
+                        run_info=tmp / "run.json")
     stats.write(res, rep / "stats")
     figures.make_figures(rep / "stats", rep / "figures")
     (rep / "tables" / "cnn_top10.csv").write_text(
@@ -76,10 +81,6 @@ def reports(tmp_path_factory):
     import matplotlib.pyplot as plt
 
     plt.imsave(rep / "figures" / "napm_vs_tps.png", np.eye(4))
-    (tmp / "run.json").write_text(json.dumps({
-        "dataset": "synthetic", "episodes": "dataset/derived/episodes",
-        "calibration": "dataset/derived/calibration", "profile": "quick", "seed": "0",
-        "skipped": [None]}))
     return rep
 
 
@@ -198,6 +199,22 @@ def test_report_states_the_data_and_profile_of_its_results(page):
         sec = page.split(f'<section id="{sid}">')[1].split("</section>")[0]
         assert 'class="note"' in sec and "synthetic" in sec
     assert page.count('class="data-source"') == len(SECTIONS) - 1  # all but the overview
+    paper = page.split('<section id="paper">')[1]
+    assert paper.count("profile quick; synthetic episodes, not the paper&#x27;s real") == 5
+
+
+def test_a_skipped_stage_shows_no_files_of_another_run(reports, tmp_path):
+    run = tmp_path / "run.json"
+    run.write_text(json.dumps({
+        "dataset": "user", "episodes": "/data/mine", "calibration": "/data/mine/calibration",
+        "profile": "quick", "seed": "0",
+        "skipped": ["mapping: skipped: no calibration sessions in /data/mine/calibration/", None],
+        "skipped_stages": ["mapping", None]}))
+    report.write_report(reports, tmp_path / "r.html", run)
+    page = (tmp_path / "r.html").read_text()
+    sec = page.split('<section id="mapping">')[1].split("</section>")[0]
+    assert "skipped: no calibration sessions" in sec and "syn02" not in sec  # qa.csv hidden
+    assert "your recordings in /data/mine" in page and "no calibration results" in page
 
 
 def test_paper_ttest_sentence_follows_the_computed_verdict(reports, tmp_path):
