@@ -234,6 +234,9 @@ def _write_reports(args: argparse.Namespace, records: dict[str, list[dict[str, A
     if args.reports is None:
         return
     rows = [_qa_row(pid, r) for pid in sorted(records) for r in records[pid]]
+    for stale in (args.reports / "qa").glob("*.json"):  # another run's participants
+        if stale.stem not in records:
+            stale.unlink()
     for pid, recs in records.items():
         pm = maps.get(pid)
         write_json(args.reports / "qa" / f"{pid}.json",
