@@ -22,6 +22,10 @@ INSTALLED := $(VENV)/.installed-stamp
 
 include mk/vars.mk
 
+# Every command, script and notebook kernel imports this checkout's packages, whatever
+# package an environment has installed in development mode.
+export PYTHONPATH := $(CURDIR)$(if $(filter undefined,$(origin PYTHONPATH)),,:$(PYTHONPATH))
+
 # A profile is a name of pipeline/profiles/ or a path to a .json file.
 PROFILE_FILE := $(if $(filter %.json,$(PROFILE)),$(PROFILE),pipeline/profiles/$(PROFILE).json)
 $(call check_path,PROFILE,$(PROFILE))
