@@ -152,10 +152,10 @@ def test_failed_cell_is_recorded_and_does_not_stop_the_search(setup, monkeypatch
     base, hands, prof = setup
     real_fit = records_mod.fit
 
-    def flaky_fit(model, data, cfg, seed):
+    def flaky_fit(model, data, cfg, seed, **kw):
         if model.config.dropout == (0.5, 0.5):
             raise RuntimeError("out of memory (simulated)")
-        return real_fit(model, data, cfg, seed)
+        return real_fit(model, data, cfg, seed, **kw)
 
     monkeypatch.setattr(records_mod, "fit", flaky_fit)
     p = load_classifier_profile(str(prof))

@@ -132,3 +132,67 @@ def test_threshold_baseline_is_invariant_to_monotone_rescaling():
 def test_baseline_scores_on_the_synthetic_set(hands):
     s = baseline_scores(hands, "episode", 4)
     assert len(s["folds"]) == 2 and s["accuracy"] > 80.0  # fists are smaller than open hands
+
+
+def _grads(model, frames, rows, labels, share):
+    model.zero_grad(set_to_none=True)
+    logits = forward_rows(model, frames, rows, share=share)
+    torch.nn.functional.cross_entropy(logits, torch.from_numpy(labels)).backward()
+    return {k: p.grad.detach().clone() for k, p in model.named_parameters()}
+
+
+def test_shared_frame_training_gradient_equals_per_window_training(hands):
+    """A batch of contiguous segments, each frame through the conv layers once, gives the
+    gradient of the same windows trained one by one (dropout off), to 1e-5."""
+    torch.manual_seed(0)
+    model = build_model(LRCNConfig((3,), 3, 5, (0.0, 0.0), n=5)).train()
+    tr, _ = cell_sets(hands, "episode", 0, 5, 5)
+    idx = np.concatenate([np.arange(3, 19), np.arange(40, 56)])  # two 16-window segments
+    rows, labels = tr.rows[idx], tr.labels[idx]
+    assert len(np.unique(rows)) < rows.size // 3  # frames really are shared
+    shared = _grads(model, tr.frames, rows, labels, share=True)
+    windowed = _grads(model, tr.frames, rows, labels, share=False)
+    for k in shared:
+        torch.testing.assert_close(shared[k], windowed[k], atol=1e-5, rtol=1e-5, msg=k)
+    # and the windowed gradient is the mean of the per-window gradients
+    per = [_grads(model, tr.frames, rows[i:i + 1], labels[i:i + 1], share=False)
+           for i in range(len(idx))]
+    for k in shared:
+        torch.testing.assert_close(shared[k], torch.stack([g[k] for g in per]).mean(0),
+                                   atol=1e-5, rtol=1e-5, msg=k)
+
+
+def test_shared_batches_are_contiguous_segments_covering_every_window_once():
+    from pipeline.classify.train import _batches
+    cfg = TrainConfig(batch_size=16, block=8)
+    batches = _batches(100, cfg, np.random.default_rng(0))
+    order = np.concatenate(batches)
+    assert np.array_equal(np.sort(order), np.arange(100))
+    runs = np.split(order, np.flatnonzero(np.diff(order) != 1) + 1)
+    assert max(len(r) for r in runs) >= 8 and all(len(r) <= 16 for r in runs)
+
+
+def test_device_auto_is_cpu_without_cuda_and_unknown_devices_are_user_errors():
+    from pipeline.classify.train import resolve_device
+    expect = "cuda" if torch.cuda.is_available() else "cpu"
+    assert resolve_device("auto").type == expect
+    assert resolve_device("cpu").type == "cpu"
+    with pytest.raises(UserError, match="expected one of"):
+        resolve_device("tpu")
+    if not torch.cuda.is_available():
+        with pytest.raises(UserError, match="no CUDA"):
+            resolve_device("cuda")
+
+
+def test_fit_on_explicit_cpu_device_equals_default(hands):
+    cfg = LRCNConfig((5,), 2, 4, (0.5, 0.5), n=3)
+    tr, _ = cell_sets(hands, "episode", 0, 3, 4)
+    out = []
+    for dev in (None, "cpu"):
+        torch.manual_seed(1)
+        m = build_model(cfg)
+        fit(m, tr, TrainConfig(epochs=1, batch_size=16, windows_per_epoch=48, block=4), 1,
+            device=dev)
+        out.append(m.state_dict())
+    for k in out[0]:
+        assert torch.equal(out[0][k], out[1][k]), k

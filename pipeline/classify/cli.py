@@ -7,9 +7,16 @@ import os
 import sys
 from pathlib import Path
 
-from pipeline.classify.grid import FAMILIES, load_classifier_profile, select_configs
+from pipeline.classify.grid import (
+    FAMILIES,
+    SEARCHES,
+    load_classifier_profile,
+    select_configs,
+    with_amp,
+)
 from pipeline.classify.models import paper_columns, weight_count
 from pipeline.classify.search import LOCAL, dask_client
+from pipeline.classify.train import DEVICES
 from pipeline.errors import UserError
 
 
@@ -40,6 +47,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--discard-stale", action="store_true",
                    help="delete run records made from another dataset instead of stopping")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--search", choices=SEARCHES, default=None,
+                   help="'full' grid (the paper's method) or successive 'halving' over epochs "
+                        "(default: the profile's classifier.search)")
+    p.add_argument("--device", choices=DEVICES, default="auto",
+                   help="where cells train: auto (default: CUDA when torch sees it, else CPU), "
+                        "cpu, cuda, mps; resolved on each worker")
+    p.add_argument("--amp", action="store_true",
+                   help="bfloat16 mixed precision on CUDA (recorded in each cell's training "
+                        "settings; off by default: not measured to keep accuracy)")
+    p.add_argument("--threads", type=int, default=1,
+                   help="torch threads per cell (default 1: workers, not threads, scale)")
 
 
 def _list(prof, families: tuple[str, ...]) -> None:
@@ -55,6 +73,8 @@ def _list(prof, families: tuple[str, ...]) -> None:
 
 def run(args: argparse.Namespace) -> int:
     prof = load_classifier_profile(args.profile)
+    if args.amp:
+        prof = with_amp(prof)
     families = FAMILIES if args.model == "all" else (args.model,)
     families = tuple(f for f in families if f in prof.grids)
     if not families:
@@ -72,6 +92,11 @@ def run(args: argparse.Namespace) -> int:
         configs = {families[0]: select_configs(prof, families[0], args.config)}
     if args.workers is not None and args.workers < 1:
         raise UserError(f"--workers {args.workers}: expected at least 1")
+    if args.threads < 1:
+        raise UserError(f"--threads {args.threads}: expected at least 1")
+    if args.device != "auto":
+        from pipeline.classify.train import resolve_device
+        resolve_device(args.device)  # an absent device is a one-line error before any work
 
     from pipeline.classify.data import load_hands
     from pipeline.classify.study import run_study
@@ -81,7 +106,8 @@ def run(args: argparse.Namespace) -> int:
     with dask_client(args.scheduler, args.workers, args.connect_timeout) as client:
         summary = run_study(prof, families, data, work, args.tables, args.models, client,
                             configs=configs, discard_stale=args.discard_stale,
-                            progress=not args.no_progress)
+                            progress=not args.no_progress, search=args.search,
+                            device=args.device, threads=args.threads)
     if summary is None:
         print(f"partial search: records in {work}; tables not written")
         return 0

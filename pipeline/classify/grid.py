@@ -8,6 +8,7 @@ a *cell* is one (configuration, protocol, fold) training run. The paper's grid (
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 from dataclasses import asdict, dataclass, field
 from typing import Any
@@ -20,6 +21,7 @@ from pipeline.profiles import profile_section
 FAMILIES = ("cnn", "lrcn")
 PROTOCOLS = ("episode", "person")
 N_FOLDS = 2  # the paper's 2-fold cross-validation (§6.1)
+SEARCHES = ("full", "halving")  # --search: the whole grid, or successive halving over epochs
 
 
 @dataclass(frozen=True)
@@ -57,6 +59,9 @@ class ClassifierProfile:
     grids: dict[str, FamilyGrid] = field(default_factory=dict)  # family -> grid
     seqlen: tuple[int, ...] = ()  # window lengths of the sequence-length study (Table 3)
     top: int = 10  # rows of the top-k tables
+    search: str = "full"  # "full" grid (the paper's method) or successive "halving"
+    finding_seeds: tuple[int, ...] = ()  # extra seeds for the best models and the seqlen
+    # study, so the two findings are judged with intervals over folds and seeds
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -73,7 +78,8 @@ def _pairs(v: Any, what: str) -> tuple:
 def load_classifier_profile(name: str) -> ClassifierProfile:
     """Read and check the ``classifier`` section of profile ``name``."""
     sec = profile_section(name, "classifier")
-    known = {"seed", "protocols", "test_n", "train", "cnn", "lrcn", "seqlen", "top"}
+    known = {"seed", "protocols", "test_n", "train", "cnn", "lrcn", "seqlen", "top", "search",
+             "finding_seeds"}
     unknown = set(sec) - known
     if unknown:
         raise UserError(f"profile {name!r} classifier: unknown keys {sorted(unknown)}")
@@ -108,9 +114,16 @@ def load_classifier_profile(name: str) -> ClassifierProfile:
     if seqlen and max(seqlen) > test_n or ("lrcn" in grids and grids["lrcn"].n > test_n):
         raise UserError(f"profile {name!r} classifier.test_n = {test_n} is shorter than a window "
                         "of the LRCN grid or of the sequence-length study")
-    prof = ClassifierProfile(name=name, seed=int(sec.get("seed", 0)), protocols=protocols,
+    search = sec.get("search", "full")
+    if search not in SEARCHES:
+        raise UserError(f"profile {name!r} classifier.search = {search!r}; expected one of "
+                        f"{', '.join(SEARCHES)}")
+    seed = int(sec.get("seed", 0))
+    finding_seeds = tuple(int(s) for s in sec.get("finding_seeds", ()) if int(s) != seed)
+    prof = ClassifierProfile(name=name, seed=seed, protocols=protocols,
                              test_n=test_n, grids=grids, seqlen=seqlen,
-                             top=int(sec.get("top", 10)))
+                             top=int(sec.get("top", 10)), search=search,
+                             finding_seeds=finding_seeds)
     for grid in grids.values():  # validate every configuration up front
         grid.configs()
     return prof
@@ -123,18 +136,24 @@ class Cell:
     config: ModelConfig
     protocol: str  # "episode", "person", or "all" (train on every labelled window, no test)
     fold: int  # test fold (0 or 1); 0 for "all"
-    study: str  # "grid", "seqlen" or "final"
+    study: str  # "grid", "seqlen", "final", "halving" (an early rung) or "seeds"
+    seed: int | None = None  # None: the profile's seed; another one adds "__s<seed>" to the id
+    train: TrainConfig | None = None  # None: the family's; other epochs add "__e<epochs>"
 
     @property
     def cid(self) -> str:
-        return f"{self.config.cid}__{self.protocol}{self.fold}"
+        cid = f"{self.config.cid}__{self.protocol}{self.fold}"
+        if self.train is not None:
+            cid += f"__e{self.train.epochs}"
+        return cid if self.seed is None else f"{cid}__s{self.seed}"
 
     def spec(self, prof: ClassifierProfile) -> dict[str, Any]:
         """Everything a worker needs besides the data (plain JSON types)."""
         grid = prof.grids[self.config.family]
         return {"cell": self.cid, "study": self.study, "config": self.config.to_dict(),
                 "protocol": self.protocol, "fold": self.fold, "test_n": prof.test_n,
-                "seed": prof.seed, "train": asdict(grid.train)}
+                "seed": prof.seed if self.seed is None else self.seed,
+                "train": asdict(self.train or grid.train)}
 
 
 def grid_cells(prof: ClassifierProfile, family: str,
@@ -153,6 +172,13 @@ def select_configs(prof: ClassifierProfile, family: str, ids: list[str]) -> list
                         f"{prof.name!r} (see `python -m pipeline grid --profile {prof.name} "
                         f"--model {family} --list`)")
     return [by_id[i] for i in ids]
+
+
+def with_amp(prof: ClassifierProfile) -> ClassifierProfile:
+    """The profile with bfloat16 mixed precision on for every grid (``--amp``)."""
+    grids = {f: dataclasses.replace(g, train=dataclasses.replace(g.train, amp=True))
+             for f, g in prof.grids.items()}
+    return dataclasses.replace(prof, grids=grids)
 
 
 def with_n(cfg: LRCNConfig, n: int) -> LRCNConfig:

@@ -24,7 +24,7 @@ import torch
 from pipeline.atomic import write_json
 from pipeline.classify.data import HandsData, cell_sets
 from pipeline.classify.models import build_model, config_from_dict, weight_count
-from pipeline.classify.train import TrainConfig, fit, metrics, predict_proba
+from pipeline.classify.train import TrainConfig, fit, metrics, predict_proba, resolve_device
 from pipeline.errors import UserError
 
 RECORD_VERSION: Final = 1
@@ -45,11 +45,14 @@ def code_hash() -> str:
 
 
 def run_cell(spec: dict[str, Any], data: HandsData, code: str,
-             keep_state: bool = False) -> dict[str, Any]:
+             keep_state: bool = False, *, device: str = "cpu",
+             threads: int = 1) -> dict[str, Any]:
     """Train and test one cell; always returns a record (a failure is recorded, not raised).
 
     keep_state: also return the trained weights as numpy arrays under ``"_state"`` (the
     final models), which the caller strips before writing the record.
+    device: "auto" | "cpu" | "cuda" | "mps", resolved where the cell runs (a Dask worker).
+    threads: torch threads of this cell (1: workers, not threads, scale the grid).
     """
     t0 = time.time()
     rec: dict[str, Any] = {"version": RECORD_VERSION, **{k: spec[k] for k in SPEC_KEYS},
@@ -57,22 +60,25 @@ def run_cell(spec: dict[str, Any], data: HandsData, code: str,
                            "host": socket.gethostname(), "pid": os.getpid(),
                            "started": time.strftime("%Y-%m-%dT%H:%M:%S%z", time.localtime(t0))}
     try:
-        torch.set_num_threads(1)  # one thread per worker: workers, not threads, scale the grid
+        torch.set_num_threads(threads)
+        dev = resolve_device(device)
+        rec["device"] = str(dev)
         cfg = config_from_dict(spec["config"])
         train_cfg = TrainConfig.from_dict(spec["train"])
         tr, te = cell_sets(data, spec["protocol"], spec["fold"], cfg.n, spec["test_n"])
         torch.manual_seed(spec["seed"])
         model = build_model(cfg)
-        hist = fit(model, tr, train_cfg, seed=spec["seed"])
+        hist = fit(model, tr, train_cfg, seed=spec["seed"], device=dev)
         rec["weights"] = weight_count(cfg)
         rec["n_train_windows"] = len(tr)
         rec["train_loss"] = hist["train_loss"]
         rec["train_windows_per_s"] = hist["train_windows"] / max(hist["train_seconds"], 1e-9)
         if len(te):
-            rec["metrics"] = metrics(predict_proba(model, te), te.labels)
+            rec["metrics"] = metrics(predict_proba(model, te, amp=train_cfg.amp), te.labels)
         rec["status"] = "ok"
         if keep_state:
-            rec["_state"] = {k: v.detach().numpy().copy() for k, v in model.state_dict().items()}
+            rec["_state"] = {k: v.detach().cpu().numpy().copy()
+                             for k, v in model.state_dict().items()}
     except Exception as exc:  # a failed cell must not stop the search
         rec["status"] = "fail"
         rec["error"] = f"{type(exc).__name__}: {exc}"

@@ -73,11 +73,13 @@ def _cost(spec: dict[str, Any]) -> int:
 
 def run_specs(specs: list[dict[str, Any]], data: HandsData, stores: dict[str, RecordStore],
               code: str, client: Any, progress: bool = True, desc: str = "cells",
-              keep_state: bool = False) -> dict[str, dict[str, Any]]:
+              keep_state: bool = False, *, device: str = "cpu",
+              threads: int = 1) -> dict[str, dict[str, Any]]:
     """Run the unfinished ``specs``; return every spec's record (finished ones read back).
 
     stores: family ("cnn"/"lrcn") -> where that family's records live.
     keep_state: records of this call keep ``"_state"`` (weights) in the returned dict.
+    device, threads: passed to :func:`run_cell` (the device is resolved on each worker).
     """
     def store(spec: dict[str, Any]) -> RecordStore:
         return stores[spec["config"]["family"]]
@@ -88,7 +90,7 @@ def run_specs(specs: list[dict[str, Any]], data: HandsData, stores: dict[str, Re
     bar = tqdm(total=len(specs), initial=len(specs) - len(todo), desc=desc, unit="cell",
                file=sys.stderr, disable=not progress, dynamic_ncols=True, smoothing=0.1)
     try:
-        for rec in _execute(todo, data, code, client, keep_state):
+        for rec in _execute(todo, data, code, client, keep_state, device, threads):
             store(rec).write(rec)
             out[rec["cell"]] = rec
             bar.update(1)
@@ -100,19 +102,21 @@ def run_specs(specs: list[dict[str, Any]], data: HandsData, stores: dict[str, Re
 
 
 def _execute(todo: list[dict[str, Any]], data: HandsData, code: str, client: Any,
-             keep_state: bool) -> Iterator[dict[str, Any]]:
+             keep_state: bool, device: str = "cpu",
+             threads: int = 1) -> Iterator[dict[str, Any]]:
     if not todo:
         return
     if client is None:
         for spec in sorted(todo, key=_cost, reverse=True):
-            yield run_cell(spec, data, code, keep_state)
+            yield run_cell(spec, data, code, keep_state, device=device, threads=threads)
         return
     from distributed import as_completed
 
     remote = client.scatter(data, broadcast=True, hash=False)
     futures = {}
     for spec in todo:
-        fut = client.submit(run_cell, spec, remote, code, keep_state, pure=False,
+        fut = client.submit(run_cell, spec, remote, code, keep_state, device=device,
+                            threads=threads, pure=False,
                             key=f"cell-{spec['cell']}-{os.getpid()}", priority=_cost(spec))
         futures[fut] = spec
     try:

@@ -1,7 +1,10 @@
 """The classifier study of a profile: both grids, the sequence-length study, final models, tables.
 
 Phase 1 runs the CNN and LRCN grid cells together (one queue, so no worker idles between
-families). Phase 2 runs the sequence-length study of the best LRCN and trains the best
+families), or with ``search="halving"`` the rungs of successive halving per family
+(:mod:`pipeline.classify.halving`). Phase 2 runs the sequence-length study of the best LRCN,
+the best models again at the profile's ``finding_seeds`` (so the paper's two findings get
+intervals over folds and seeds, :mod:`pipeline.classify.findings`), and trains the best
 configuration of each family on every labelled window (the saved models). Then the tables
 and ``classifier_summary.json`` are written from the records.
 """
@@ -16,7 +19,9 @@ import pandas as pd
 from pipeline.atomic import write_json
 from pipeline.classify.baseline import baseline_scores
 from pipeline.classify.data import HandsData
-from pipeline.classify.grid import Cell, ClassifierProfile, grid_cells, with_n
+from pipeline.classify.findings import findings
+from pipeline.classify.grid import SEARCHES, Cell, ClassifierProfile, grid_cells, with_n
+from pipeline.classify.halving import halving_search
 from pipeline.classify.modelfile import read_meta, save_model
 from pipeline.classify.models import ModelConfig, build_model, paper_columns
 from pipeline.classify.records import RecordStore, code_hash, state_to_torch
@@ -41,20 +46,40 @@ def _best(df: pd.DataFrame, configs: dict[str, ModelConfig], protocol: str = "ep
 def run_study(prof: ClassifierProfile, families: tuple[str, ...], data: HandsData,
               work: Path, tables: Path, models: Path, client: Any,
               configs: dict[str, list[ModelConfig]] | None = None,
-              discard_stale: bool = False, progress: bool = True) -> dict[str, Any] | None:
+              discard_stale: bool = False, progress: bool = True, *,
+              search: str | None = None, device: str = "cpu",
+              threads: int = 1) -> dict[str, Any] | None:
     """Run everything of ``families`` that is not finished; returns the summary (or None).
 
     configs: restrict each family's grid to these configurations (a partial search: only
     their cells run, and no table, model or summary is written).
+    search: "full" or "halving" (default: the profile's ``classifier.search``).
+    device, threads: where and on how many torch threads each cell trains.
     """
+    search = search or prof.search
+    if search not in SEARCHES:
+        raise UserError(f"--search {search!r}: expected one of {', '.join(SEARCHES)}")
     code = code_hash()
     stores = {f: RecordStore(work / f / "records") for f in families}
     for s in stores.values():
         s.check_dataset(data.hash, discard_stale)
-    write_json(work / "config.json", {"profile": prof.to_dict(), "families": list(families)})
-    cells = {f: grid_cells(prof, f, (configs or {}).get(f)) for f in families}
-    specs = [c.spec(prof) for f in families for c in cells[f]]
-    recs = run_specs(specs, data, stores, code, client, progress, desc="grid")
+    write_json(work / "config.json", {"profile": prof.to_dict(), "families": list(families),
+                                      "search": search})
+
+    def run(specs: list[dict[str, Any]], desc: str, keep_state: bool = False):
+        return run_specs(specs, data, stores, code, client, progress, desc=desc,
+                         keep_state=keep_state, device=device, threads=threads)
+
+    rungs: dict[str, Any] = {}
+    if search == "halving":
+        cells, recs = {}, {}
+        for f in families:
+            pool = (configs or {}).get(f) or prof.grids[f].configs()
+            cells[f], rungs[f] = halving_search(prof, f, pool, run)
+        recs = run([c.spec(prof) for f in families for c in cells[f]], "grid (last rung)")
+    else:
+        cells = {f: grid_cells(prof, f, (configs or {}).get(f)) for f in families}
+        recs = run([c.spec(prof) for f in families for c in cells[f]], "grid")
     if configs:
         return None
 
@@ -74,12 +99,23 @@ def run_study(prof: ClassifierProfile, families: tuple[str, ...], data: HandsDat
             seq_cells += [Cell(with_n(best["lrcn"], n), c.protocol, c.fold, study)
                           for c in grid_cells(prof, "lrcn", [best["lrcn"]])]
         phase2 += seq_cells
+    seed_cells = {f: [] for f in families}  # the best models at the extra seeds
+    for seed in prof.finding_seeds:
+        for f in families:
+            if best[f] is None:
+                continue
+            ns = prof.seqlen if f == "lrcn" and prof.seqlen else (best[f].n,)
+            for n in ns:
+                cfg = with_n(best[f], n) if f == "lrcn" else best[f]
+                seed_cells[f] += [Cell(cfg, c.protocol, c.fold, "seeds", seed=seed)
+                                  for c in grid_cells(prof, f, [cfg])]
+    phase2 += [c for f in families for c in seed_cells[f]]
     finals = [Cell(best[f], "all", 0, "final") for f in families if best[f] is not None]
     for c in finals:  # a final record without its model file (deleted, or another run's) reruns
         if not _model_matches(models / c.config.family, c.cid, data.hash, code):
             stores[c.config.family].path(c.cid).unlink(missing_ok=True)
-    recs2 = run_specs([c.spec(prof) for c in phase2 + finals], data, stores, code, client,
-                      progress, desc="seqlen+final", keep_state=True)
+    recs2 = run([c.spec(prof) for c in phase2 + finals], "seqlen+final", keep_state=True)
+    all_recs = {**recs, **recs2}
 
     tables.mkdir(parents=True, exist_ok=True)
     summary_models = {}
@@ -107,6 +143,10 @@ def run_study(prof: ClassifierProfile, families: tuple[str, ...], data: HandsDat
         write_table(seq_df, tables / "lrcn_seqlen", CAPTIONS["seqlen"])
 
     summary = summarize(prof, data, code, frames, by_id, best, seq_df, summary_models)
+    summary["search"] = {"method": search, **({"halving": rungs} if rungs else {})}
+    if set(families) == {"cnn", "lrcn"} and best["cnn"] is not None \
+            and best["lrcn"] is not None:
+        summary["findings"] = _findings(prof, best, cells, seq_cells, seed_cells, all_recs)
     if set(families) == set(prof.grids):  # a one-family run must not clobber the full summary
         write_json(tables / "classifier_summary.json", summary)
     return summary
@@ -152,6 +192,23 @@ def summarize(prof: ClassifierProfile, data: HandsData, code: str,
         "models": models,
         "config": prof.to_dict(),
     }
+
+
+def _findings(prof: ClassifierProfile, best: dict[str, ModelConfig | None],
+              cells: dict[str, list[Cell]], seq_cells: list[Cell],
+              seed_cells: dict[str, list[Cell]], recs: dict[str, dict[str, Any]]
+              ) -> dict[str, Any]:
+    """The paper's two findings from the records of the best models at every seed."""
+    def of(cfg: ModelConfig, pool: list[Cell]) -> list[dict[str, Any]]:
+        return [recs[c.cid] for c in pool if c.config == cfg and c.cid in recs]
+
+    cnn, lrcn = best["cnn"], best["lrcn"]
+    pool = cells["cnn"] + cells["lrcn"] + seq_cells + seed_cells["cnn"] + seed_cells["lrcn"]
+    seqlen = {n: of(with_n(lrcn, n), pool) for n in prof.seqlen}
+    out = findings(of(cnn, pool), of(lrcn, pool), seqlen, prof.protocols)
+    return {"seeds": [prof.seed, *prof.finding_seeds], "folds": 2, "per_protocol": out,
+            "paper": {"lrcn_beats_cnn": "98.72 vs 96.53 %",
+                      "accuracy_rises_with_n": "98.14 / 98.33 / 98.72 % for n = 5 / 10 / 15"}}
 
 
 def _model_matches(stem: Path, cell: str, data_hash: str, code: str) -> bool:

@@ -8,6 +8,17 @@ stop on without peeking at the test fold). All of it is kept in the profile
 Windows are given as rows into the frame array: ``rows`` (M, n) int64, the last column being
 the labelled frame. Evaluation computes each distinct frame's features once and gathers them
 into windows, which is exact (no dropout in eval mode) and n times cheaper for the LRCN.
+
+Shared-frame training (``block`` > 1, the default of both profiles for the LRCN): a batch is
+made of segments of ``block`` consecutive windows of one episode; the conv layers and the LSTM
+input projection run once per distinct frame of the batch and every window reads its n
+frames from those shared features. The loss is the same mean over the batch's windows as
+windowed training, so with dropout off the gradient of a batch is that of independent windows
+(tested to 1e-5). With dropout on, a frame's conv dropout mask is drawn once per batch and
+shared by every window containing it; the dropout after the LSTM stays per window.
+
+``device`` (``"cpu"``, ``"cuda"``, ``"mps"``, or a :func:`resolve_device` result) moves the
+model and each batch; ``amp`` runs the forward pass in bfloat16 autocast on CUDA only.
 """
 
 from __future__ import annotations
@@ -37,6 +48,8 @@ class TrainConfig:
     # block once and shares it (and its conv dropout mask) between overlapping windows: up to
     # n times cheaper for the LRCN. 1 = independent windows, as Keras' TimeDistributed training
     weight_decay: float = 0.0  # Adam L2 penalty (Keras' default: none)
+    amp: bool = False  # bfloat16 autocast of the forward pass on CUDA (ignored elsewhere);
+    # off unless measured to keep accuracy on the device at hand (bench/gpu_cells.py)
 
     def __post_init__(self) -> None:
         if self.epochs < 1 or self.batch_size < 1 or self.block < 1 or not self.lr > 0:
@@ -72,24 +85,61 @@ class WindowSet:
         return len(self.labels)
 
 
+DEVICES = ("auto", "cpu", "cuda", "mps")
+
+
+def resolve_device(name: str | torch.device | None = "auto") -> torch.device:
+    """``"auto"`` → CUDA when torch sees it, else CPU; an unavailable device is a UserError."""
+    if isinstance(name, torch.device):
+        return name
+    name = name or "auto"
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if name not in DEVICES:
+        raise UserError(f"--device {name!r}: expected one of {', '.join(DEVICES)}")
+    if name == "cuda" and not torch.cuda.is_available():
+        raise UserError("--device cuda: torch sees no CUDA device (this torch build or machine "
+                        "has none); use --device cpu or auto")
+    if name == "mps" and not (getattr(torch.backends, "mps", None)
+                              and torch.backends.mps.is_available()):
+        raise UserError("--device mps: torch sees no Apple MPS device; use --device cpu or auto")
+    return torch.device(name)
+
+
 def forward_rows(model: CNN | LRCN, frames: np.ndarray, rows: np.ndarray,
-                 share: bool) -> torch.Tensor:
-    """Logits (B, 2) of the windows ``rows`` (B, n); ``share`` computes each frame once."""
+                 share: bool, channels_last: bool = False) -> torch.Tensor:
+    """Logits (B, 2) of the windows ``rows`` (B, n); ``share`` computes each frame once.
+
+    The crops go to the device of the model's parameters; ``channels_last`` lays them out
+    NHWC for the convolutions.
+    """
     if isinstance(model, CNN):
         rows = rows[:, -1:]
     b, n = rows.shape
+    device = next(model.parameters()).device
     if share:
         uniq, inv = np.unique(rows, return_inverse=True)
-        z = model.per_frame(_to_tensor(frames[uniq]))
-        z = z[torch.from_numpy(inv.reshape(b, n))]
+        z = model.per_frame(_to_tensor(frames[uniq], device, channels_last))
+        z = z[torch.from_numpy(inv.reshape(b, n)).to(device)]
     else:
-        z = model.per_frame(_to_tensor(frames[rows.reshape(-1)])).reshape(b, n, -1)
+        z = model.per_frame(_to_tensor(frames[rows.reshape(-1)], device,
+                                       channels_last)).reshape(b, n, -1)
     return model.from_per_frame(z)
 
 
-def _to_tensor(crops: np.ndarray) -> torch.Tensor:
-    """(M, 50, 50) uint8 → (M, 1, 50, 50) float32."""
-    return torch.from_numpy(crops).to(torch.float32).unsqueeze(1)
+def _to_tensor(crops: np.ndarray, device: torch.device | None = None,
+               channels_last: bool = False) -> torch.Tensor:
+    """(M, 50, 50) uint8 → (M, 1, 50, 50) float32 on ``device``."""
+    x = torch.from_numpy(crops)
+    if device is not None and device.type != "cpu":
+        x = x.to(device, non_blocking=True)
+    x = x.to(torch.float32).unsqueeze(1)
+    return x.contiguous(memory_format=torch.channels_last) if channels_last else x
+
+
+def _autocast(device: torch.device, amp: bool):
+    """bfloat16 autocast on CUDA when ``amp``; a no-op context elsewhere."""
+    return torch.autocast("cuda", dtype=torch.bfloat16, enabled=amp and device.type == "cuda")
 
 
 def _batches(n_windows: int, cfg: TrainConfig, rng: np.random.Generator) -> list[np.ndarray]:
@@ -107,25 +157,36 @@ def _batches(n_windows: int, cfg: TrainConfig, rng: np.random.Generator) -> list
     return [order[i:i + cfg.batch_size] for i in range(0, len(order), cfg.batch_size)]
 
 
-def fit(model: CNN | LRCN, data: WindowSet, cfg: TrainConfig, seed: int) -> dict[str, Any]:
+def fit(model: CNN | LRCN, data: WindowSet, cfg: TrainConfig, seed: int, *,
+        device: str | torch.device | None = None, channels_last: bool = False,
+        max_batches: int | None = None) -> dict[str, Any]:
     """Train ``model`` in place on ``data``; returns the per-epoch training loss and timings.
 
     ``seed`` drives the batch order; the caller seeds torch (initial weights, dropout masks).
+    device: where to train (None: where the model is; "auto" picks CUDA when present).
+    max_batches: stop each epoch after this many batches (benchmarks time a fixed fraction).
     """
     if len(data) == 0:
         raise UserError("training fold has no labelled windows")
+    dev = next(model.parameters()).device if device is None else resolve_device(device)
+    model.to(dev)
+    if channels_last:
+        model.to(memory_format=torch.channels_last)
     rng = np.random.default_rng(seed)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     loss_fn = nn.CrossEntropyLoss()
-    labels = torch.from_numpy(data.labels)
+    labels = torch.from_numpy(data.labels).to(dev)
     model.train()
     history, seen = [], 0
     t0 = time.perf_counter()
     for _ in range(cfg.epochs):
         total, count = 0.0, 0
-        for idx in _batches(len(data), cfg, rng):
-            logits = forward_rows(model, data.frames, data.rows[idx], share=cfg.block > 1)
-            loss = loss_fn(logits, labels[idx])
+        batches = _batches(len(data), cfg, rng)
+        for idx in batches[:max_batches]:
+            with _autocast(dev, cfg.amp):
+                logits = forward_rows(model, data.frames, data.rows[idx], share=cfg.block > 1,
+                                      channels_last=channels_last)
+            loss = loss_fn(logits.float(), labels[torch.from_numpy(idx).to(dev)])
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
@@ -139,13 +200,19 @@ def fit(model: CNN | LRCN, data: WindowSet, cfg: TrainConfig, seed: int) -> dict
 
 
 @torch.inference_mode()
-def predict_proba(model: CNN | LRCN, data: WindowSet, chunk: int = 512) -> np.ndarray:
-    """P(closed) (M,) float64 for every window, in eval mode, frames computed once per chunk."""
+def predict_proba(model: CNN | LRCN, data: WindowSet, chunk: int = 512, *,
+                  amp: bool = False) -> np.ndarray:
+    """P(closed) (M,) float64 for every window, in eval mode, frames computed once per chunk.
+
+    Runs where the model's parameters are (``amp``: bfloat16 autocast there if CUDA).
+    """
     model.eval()
+    dev = next(model.parameters()).device
     out = []
     for i in range(0, len(data), chunk):
-        logits = forward_rows(model, data.frames, data.rows[i:i + chunk], share=True)
-        out.append(torch.softmax(logits.double(), dim=1)[:, 1].numpy())
+        with _autocast(dev, amp):
+            logits = forward_rows(model, data.frames, data.rows[i:i + chunk], share=True)
+        out.append(torch.softmax(logits.double(), dim=1)[:, 1].cpu().numpy())
     return np.concatenate(out) if out else np.zeros(0)
 
 
