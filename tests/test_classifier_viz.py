@@ -47,3 +47,26 @@ def test_unknown_episode_is_a_user_error(tmp_path):
     model = build_model(LRCNConfig((5,), 2, 4, (0.0, 0.0), n=2))
     with pytest.raises(UserError, match="not in the hand dataset"):
         episode_predictions(model, data.frames, data.index, "syn09", "e1")
+
+
+def test_predict_and_teleop_take_a_device_and_refuse_an_absent_one(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from pipeline.classify import save_model
+
+    root = Path(__file__).resolve().parents[1]
+    hands = make_hands(tmp_path / "hands", people=1, frames=12)
+    torch.manual_seed(0)
+    save_model(build_model(LRCNConfig((5,), 2, 4, (0.0, 0.0), n=2)), tmp_path / "m", {})
+    base = [sys.executable, "-m", "pipeline", "predict", "--model", str(tmp_path / "m"),
+            "--hands", str(hands), "--episode", "syn01_e1"]
+    ok = subprocess.run(base + ["--out", str(tmp_path / "a.rrd"), "--device", "cpu"],
+                        cwd=root, capture_output=True, text=True, timeout=120)
+    assert ok.returncode == 0, ok.stderr
+    absent = "mps" if torch.cuda.is_available() else "cuda"
+    bad = subprocess.run(base + ["--out", str(tmp_path / "b.rrd"), "--device", absent],
+                         cwd=root, capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1, bad.stderr
+    assert not (tmp_path / "b.rrd").exists()

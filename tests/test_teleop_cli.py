@@ -174,3 +174,15 @@ def test_subprocess_exit_code_and_single_stderr_line(inputs, tmp_path):
                           capture_output=True, text=True, cwd=REPO, timeout=120)
     assert proc.returncode == 2
     assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr
+
+
+def test_device_option_runs_on_cpu_and_refuses_an_absent_device(inputs, tmp_path, capsys):
+    import torch
+    out = tmp_path / "dev.mcap"
+    assert teleop(*base(inputs, out), "--device", "cpu") == 0
+    assert read_teleop_bag(out).meta["complete"] == "true"
+    capsys.readouterr()
+    absent = "mps" if torch.cuda.is_available() else "cuda"
+    assert teleop(*base(inputs, tmp_path / "bad.mcap"), "--device", absent) == 2
+    one_line_error(capsys, absent)
+    assert not (tmp_path / "bad.mcap").exists()

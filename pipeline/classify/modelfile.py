@@ -61,8 +61,10 @@ def read_meta(path: str | os.PathLike[str]) -> dict[str, Any]:
     return meta
 
 
-def load_model(path: str | os.PathLike[str]) -> CNN | LRCN:
+def load_model(path: str | os.PathLike[str], device: str | None = None) -> CNN | LRCN:
     """Load a model saved by :func:`save_model` (either file's path, or the stem), in eval mode.
+
+    device: "auto" | "cpu" | "cuda" | "mps" (None: CPU); an absent device is a UserError.
 
     Raises :class:`UserError` for a missing, corrupt or foreign file, or weights that do not
     fit the configuration.
@@ -86,4 +88,7 @@ def load_model(path: str | os.PathLike[str]) -> CNN | LRCN:
     if any(t.dtype != torch.float32 for t in tensors.values()):
         raise UserError(f"model weights {st}: expected float32 tensors")
     model.load_state_dict(tensors)
+    if device is not None:
+        from pipeline.classify.train import resolve_device
+        model.to(resolve_device(device))
     return model.eval()

@@ -42,6 +42,7 @@ class StreamingClassifier:
     def __init__(self, model: CNN | LRCN) -> None:
         self.model = model.eval()
         self.n = model.config.n
+        self._device = next(model.parameters()).device  # crops go where the model is
         self._h: torch.Tensor | None = None  # (n, U) in-flight LSTM states; slot = window end % n
         self._c: torch.Tensor | None = None
         self._count = 0  # frames pushed since reset
@@ -60,6 +61,8 @@ class StreamingClassifier:
     def push(self, crop: np.ndarray | torch.Tensor) -> float:
         """Add one crop (50, 50) {0, 1}; return P(closed) of the window ending at it."""
         x = torch.as_tensor(np.asarray(crop), dtype=torch.float32)
+        if self._device.type != "cpu":
+            x = x.to(self._device)
         if x.shape != (50, 50):
             raise ValueError(f"StreamingClassifier.push: crop of shape {tuple(x.shape)}; "
                              "expected (50, 50)")
@@ -69,7 +72,7 @@ class StreamingClassifier:
         else:
             logits = self._push_lrcn(z)
         self._count += 1
-        return float(torch.softmax(logits[0].double(), dim=0)[1])
+        return float(torch.softmax(logits[0].cpu().double(), dim=0)[1])
 
     def _push_lrcn(self, xp: torch.Tensor) -> torch.Tensor:
         """Advance the in-flight windows with the projection xp (1, 4U); logits (1, 2)."""

@@ -212,7 +212,7 @@ def predict_proba(model: CNN | LRCN, data: WindowSet, chunk: int = 512, *,
     for i in range(0, len(data), chunk):
         with _autocast(dev, amp):
             logits = forward_rows(model, data.frames, data.rows[i:i + chunk], share=True)
-        out.append(torch.softmax(logits.double(), dim=1)[:, 1].cpu().numpy())
+        out.append(torch.softmax(logits.float().cpu().double(), dim=1)[:, 1].numpy())
     return np.concatenate(out) if out else np.zeros(0)
 
 

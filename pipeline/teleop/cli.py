@@ -42,6 +42,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="drive with a map whose calibration QA rejected it")
     p.add_argument("--out", type=Path, required=True, metavar="OUT.mcap", help="output bag")
     p.add_argument("--profile", default="quick", help="profile with the teleop section")
+    p.add_argument("--device", choices=("auto", "cpu", "cuda", "mps"), default="auto",
+                   help="where the classifier runs: auto (CUDA when torch sees it), cpu, cuda, "
+                        "mps")
 
 
 def sidecar(out: Path, kind: str) -> Path:
@@ -61,7 +64,7 @@ def run(args: argparse.Namespace) -> int:
     which = args.mapping or cfg.mapping
     # everything that can be refused is checked before the first frame
     source = open_source(args)
-    classifier = load_classifier(args.classifier, cfg)
+    classifier = load_classifier(args.classifier, cfg, device=args.device)
     loaded = load_mapping(args.map, which, force=args.force, profile=args.profile)
     if source.participant and source.participant != loaded.participant:
         print(f"warning: {source.name} shows {source.participant}, but {args.map} is the map of "

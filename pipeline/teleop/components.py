@@ -47,7 +47,8 @@ def check_classifier(meta: dict[str, Any], n: int, cfg: TeleopConfig, where: str
                             "expected the same crop configuration as the training data")
 
 
-def load_classifier(path: str | os.PathLike[str], cfg: TeleopConfig) -> Any:
+def load_classifier(path: str | os.PathLike[str], cfg: TeleopConfig,
+                    device: str | None = None) -> Any:
     """A :class:`pipeline.classify.StreamingClassifier` for the model at ``path``, checked."""
     import torch
 
@@ -56,7 +57,7 @@ def load_classifier(path: str | os.PathLike[str], cfg: TeleopConfig) -> Any:
 
     torch.set_num_threads(cfg.torch_threads)
     meta = read_meta(path)
-    model = load_model(path)
+    model = load_model(path, device=device)
     check_classifier(meta, int(model.config.n), cfg, str(path))
     return StreamingClassifier(model)
 

@@ -75,13 +75,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="ingested hand crops")
     p.add_argument("--episode", required=True, help="episode as PARTICIPANT_EPISODE, e.g. syn01_e1")
     p.add_argument("--out", type=Path, required=True, help="output .rrd")
+    p.add_argument("--device", choices=("auto", "cpu", "cuda", "mps"), default="auto",
+                   help="where the model runs: auto (CUDA when torch sees it), cpu, cuda, mps")
 
 
 def run(args: argparse.Namespace) -> int:
     participant, sep, episode = args.episode.partition("_")
     if not sep:
         raise UserError(f"--episode {args.episode!r}: expected PARTICIPANT_EPISODE like syn01_e1")
-    model = load_model(args.model)
+    model = load_model(args.model, device=args.device)
     data = load_hands(args.hands)
     table, crops = episode_predictions(model, data.frames, data.index, participant, episode)
     out = log_predictions(table, crops, args.out, args.episode)
