@@ -257,3 +257,69 @@ def test_unreachable_scheduler_exits_2_quickly(setup):
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 1 and "does not answer" in lines[0]
     assert time.time() - t0 < 30
+
+
+def test_halving_keeps_the_best_third_and_its_last_rung_is_the_full_grid(setup, reference):
+    from pipeline.classify.halving import rung_epochs
+    base, hands, prof = setup
+    path = tiny_profile(base / "halving.json", train={"epochs": 3, "batch_size": 16,
+                                                      "lr": 0.003, "windows_per_epoch": 96},
+                        lrcn={"kernels": [[5]], "filters": [2], "units": [4, 6],
+                              "dropout": [[0.0, 0.0], [0.5, 0.5]], "n": 4,
+                              "train": {"block": 4}})
+    assert rung_epochs(3) == [1, 3] and rung_epochs(10) == [1, 3, 10]
+    out, summary = _study(base, hands, path, "halving", search="halving")
+    rungs = summary["search"]["halving"]["lrcn"]["rungs"]
+    assert [(r["epochs"], r["configs"], r["kept"]) for r in rungs] == [(1, 4, 2), (3, 2, 2)]
+    recs = RecordStore(out / "work" / "lrcn" / "records").all()
+    first = [r for r in recs if r["study"] == "halving"]
+    assert len(first) == 4 * 2 and all(r["train"]["epochs"] == 1 for r in first)
+    acc: dict[str, list[float]] = {}
+    for r in first:
+        acc.setdefault(json.dumps(r["config"]), []).append(r["metrics"]["accuracy"])
+    means = sorted(acc.items(), key=lambda kv: -sum(kv[1]))
+    kept = {json.dumps(r["config"]) for r in recs if r["study"] == "grid"}
+    assert len(kept) == 2 and {means[0][0]} <= kept  # the best of rung 0 went on
+    # last-rung cells are ordinary grid cells: a full search reuses them untouched
+    before = {r["cell"]: r for r in recs if r["study"] == "grid"}
+    _study(base, hands, path, "halving", search="full")
+    after = {r["cell"]: r for r in RecordStore(out / "work" / "lrcn" / "records").all()}
+    assert all(after[c] == r for c, r in before.items())
+
+
+def test_findings_have_intervals_over_folds_and_seeds(setup):
+    from pipeline.classify.findings import findings, interval
+    assert interval([1.0, 1.2, 0.9, 1.1])["verdict"] == "holds"
+    assert interval([-1.0, -1.2, -1.1])["verdict"] == "contradicted"
+    assert interval([-1.0, 1.0])["verdict"] == "inconclusive"
+    assert interval([5.0])["verdict"] == "inconclusive"
+
+    def rec(seed, fold, acc):
+        return {"seed": seed, "fold": fold, "protocol": "episode", "status": "ok",
+                "metrics": {"accuracy": acc}}
+    cnn = [rec(s, k, 90.0 + s) for s in (0, 1) for k in (0, 1)]
+    lrcn = [rec(s, k, 92.0 + s + 0.1 * k) for s in (0, 1) for k in (0, 1)]
+    seq = {n: [rec(s, k, 80.0 + n + s + k) for s in (0, 1) for k in (0, 1)] for n in (5, 10)}
+    out = findings(cnn, lrcn, seq, ("episode",))["episode"]
+    assert out["lrcn_beats_cnn"]["mean"] == pytest.approx(2.05)
+    assert out["lrcn_beats_cnn"]["verdict"] == "holds"
+    assert out["accuracy_rises_with_n"]["samples"] == pytest.approx([1.0] * 4)
+    assert out["accuracy_rises_with_n"]["mean_accuracy_by_n"] == {"5": 86.0, "10": 91.0}
+
+
+def test_study_summary_judges_both_findings_at_extra_seeds(setup):
+    base, hands, prof = setup
+    path = tiny_profile(base / "seeds.json", finding_seeds=[1])
+    out, summary = _study(base, hands, path, "seeds")
+    f = summary["findings"]
+    assert f["seeds"] == [0, 1]
+    for p in ("episode", "person"):
+        one = f["per_protocol"][p]["lrcn_beats_cnn"]
+        assert one["n"] == 4 and one["verdict"] in ("holds", "contradicted", "inconclusive")
+        two = f["per_protocol"][p]["accuracy_rises_with_n"]
+        assert two["n"] == 4 and set(two["mean_accuracy_by_n"]) == {"2", "4"}
+    recs = RecordStore(out / "work" / "cnn" / "records").all()
+    assert sum(r["seed"] == 1 for r in recs) == 4  # best CNN, 2 protocols x 2 folds
+    saved = json.loads((out / "tables" / "classifier_summary.json").read_text())
+    assert saved["findings"]["per_protocol"]["episode"]["lrcn_beats_cnn"]["mean"] == \
+        pytest.approx(f["per_protocol"]["episode"]["lrcn_beats_cnn"]["mean"])
