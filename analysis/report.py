@@ -449,6 +449,10 @@ def classifier_section(reports: Path) -> Section:
                 row[f"{fam.upper()} loss"] = best.get("loss")
             row["baseline accuracy (%)"] = (d.get("baseline") or {}).get("accuracy")
             row["LRCN beats CNN"] = fmt(d.get("lrcn_beats_cnn"))
+            found = ((summary.get("findings") or {}).get("per_protocol") or {}).get(protocol)
+            for key, label in (("lrcn_beats_cnn", "finding: LRCN > CNN (95% CI over folds, "
+                                "seeds)"), ("accuracy_rises_with_n", "finding: rises with n")):
+                row[label] = ((found or {}).get(key) or {}).get("verdict")
             rows.append(row)
         sec.blocks.append(table(pd.DataFrame(rows), "CNN vs LRCN vs baseline",
                                 f"reports/{CLASSIFIER[3].rel}; baseline: a threshold on the "
