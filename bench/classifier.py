@@ -11,17 +11,22 @@ the ingested dataset:
   the in-flight windows cannot be shared, so 250 units cap it near 8); ``*_row2``: the same
   for Table 2 row 2 ([[3,3],[5,5]], 128 filters, 50 units: conv-dominated);
 - ``latency_median_ms``, ``latency_p99_ms``: per-frame ``push`` latency of that model;
-- ``train_windows_per_s``: training throughput of that model on 15-frame windows (Adam,
-  batch 64, independent windows as in the paper profile), plus the CNN's and the
-  frame-sharing (block 8) variant's beside it;
+- ``train_windows_per_s``: training throughput of that model on 15-frame windows with shared
+  frames (the paper profile's ``block``), ``train_windows_per_s_windowed`` (independent
+  windows) and their ratio ``shared_over_windowed``; the CNN's frames per second;
+- CPU options, each against the default in the same run: ``channels_last_speedup_*``,
+  ``compile_speedup_cnn``, ``eval_windows_per_s_chunk*``, ``grid_2x1_over_1x2`` (1 worker
+  with 2 threads over 2 workers with 1 thread);
 - ``grid_speedup_2v1``: wall time of the same 8 grid cells on a LocalCluster of 1 worker
-  over 2 workers (cluster start excluded, data scatter included), best of 2 interleaved
-  rounds each;
-- ``paper_profile_projected_hours``: the paper profile's cells (both grids, both protocols,
-  the sequence-length study, final models) costed with a per-configuration training time
-  fitted on measured configurations (seconds per window ~ a + b · MACs per window) and
-  divided over 2 workers at the measured grid speed-up.
+  over 2 workers (cluster start excluded, data scatter included);
+- ``projection_error``: a cost model (seconds per window ~ a + b · conv MACs + c · other
+  MACs) fitted on random paper-profile cells and checked on 20 other random cells, all
+  trained and timed for the same fixed fraction of an epoch in one shuffled run;
+- ``paper_profile_projected_hours`` (full grid) and ``paper_profile_projected_hours_halving``
+  (successive halving): every cell of the paper profile costed by that model, over 2
+  workers at the measured grid speed-up.
 
+Results are written after each part (a long run on a busy machine keeps what it measured).
 Writes ``bench/results/classifier.json`` (flat).
 """
 
@@ -373,33 +378,37 @@ def main() -> None:
                     help="other random paper cells timed to check the projection")
     ap.add_argument("--batches", type=int, default=4,
                     help="training batches (of 64 windows) timed per probe/check cell")
+    ap.add_argument("--grid-rounds", type=int, default=2)
     args = ap.parse_args()
     torch.set_num_threads(1)
     data = load_hands(args.hands)
     crops = data.frames[:args.frames]
-    res: dict[str, float | int | str] = {"model": PAPER_LRCN.cid}
-    res.update(streaming_vs_window(crops, args.repeats))
-    row2 = streaming_vs_window(crops[:args.frames // 2], 1, PAPER_LRCN_ROW2)
-    res["streaming_speedup_n15_row2"] = row2["streaming_speedup_n15"]
-    res["streaming_mac_bound_n15_row2"] = row2["streaming_mac_bound_n15"]
-    res["latency_median_ms_row2"] = row2["latency_median_ms"]
     prof = load_classifier_profile("paper")
     block = prof.grids["lrcn"].train.block
-    res.update(shared_vs_windowed(data, block))
-    res["train_frames_per_s_cnn"] = train_throughput(data, PAPER_CNN, windows=1024)
-    res.update(channels_last_ratio(data, block))
-    res.update(compile_ratio(data))
-    res.update(inference_batches(data))
-    res.update(grid_speedup(data))
+    res: dict[str, Any] = {"model": PAPER_LRCN.cid}
+
+    def section(values: dict[str, Any]) -> None:  # written after each part: a long run on a
+        res.update(values)  # busy machine keeps what it measured
+        for k, v in values.items():
+            print(f"{k:36s} {v:.4g}" if isinstance(v, float) else f"{k:36s} {v}", flush=True)
+        write_json(args.out, res)
+
+    section(shared_vs_windowed(data, block))
+    section(grid_speedup(data, rounds=args.grid_rounds))
     checked = cost_model_checked(data, prof, args.probes, args.check_cells, args.batches)
     model = checked.pop("model")
-    res["cost_model_train"] = [float(v) for v in model["train"]]
-    res["cost_model_eval"] = [float(v) for v in model["eval"]]
-    res.update(checked)
-    res.update(projected_paper_hours(data, prof, model, float(res["grid_speedup_2v1"])))
-    for k, v in res.items():
-        print(f"{k:36s} {v:.4g}" if isinstance(v, float) else f"{k:36s} {v}")
-    write_json(args.out, res)
+    section({"cost_model_train": [float(v) for v in model["train"]],
+             "cost_model_eval": [float(v) for v in model["eval"]], **checked})
+    section(projected_paper_hours(data, prof, model, float(res["grid_speedup_2v1"])))
+    section({"train_frames_per_s_cnn": train_throughput(data, PAPER_CNN, windows=1024)})
+    section(channels_last_ratio(data, block))
+    section(inference_batches(data))
+    stream = streaming_vs_window(crops, args.repeats)
+    row2 = streaming_vs_window(crops[:args.frames // 2], 1, PAPER_LRCN_ROW2)
+    section({**stream, "streaming_speedup_n15_row2": row2["streaming_speedup_n15"],
+             "streaming_mac_bound_n15_row2": row2["streaming_mac_bound_n15"],
+             "latency_median_ms_row2": row2["latency_median_ms"]})
+    section(compile_ratio(data))
     print(json.dumps({"written": str(args.out)}))
 
 
