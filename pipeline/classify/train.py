@@ -200,11 +200,13 @@ def fit(model: CNN | LRCN, data: WindowSet, cfg: TrainConfig, seed: int, *,
 
 
 @torch.inference_mode()
-def predict_proba(model: CNN | LRCN, data: WindowSet, chunk: int = 512, *,
+def predict_proba(model: CNN | LRCN, data: WindowSet, chunk: int = 128, *,
                   amp: bool = False) -> np.ndarray:
     """P(closed) (M,) float64 for every window, in eval mode, frames computed once per chunk.
 
     Runs where the model's parameters are (``amp``: bfloat16 autocast there if CUDA).
+    chunk: windows per forward pass; 128 was faster than 512 and 2,048 on 2 CPU cores
+    (``bench/classifier.py``, ``eval_windows_per_s_chunk*``).
     """
     model.eval()
     dev = next(model.parameters()).device
