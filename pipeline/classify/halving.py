@@ -34,7 +34,7 @@ def survivors(records: list[dict[str, Any]], configs: list[ModelConfig],
               keep: int) -> list[ModelConfig]:
     """The ``keep`` best configurations by episode-protocol fold-mean accuracy (then loss)."""
     df = rank(aggregate(records, ("episode",)))
-    df = df[df["complete"]]
+    df = df[df["complete"].astype(bool)]  # an empty frame's object column would select columns
     by_id = {c.cid: c for c in configs}
     return [by_id[cid] for cid in df["cid"].head(keep)]
 
