@@ -43,12 +43,13 @@ def check_classifier(meta: dict[str, Any], n: int, crop: Any, window: int | None
 
 
 def load_classifier(path: str | os.PathLike[str], crop: Any, window: int | None = None,
-                    torch_threads: int | None = None) -> Any:
+                    torch_threads: int | None = None, device: str | None = None) -> Any:
     """The trained CNN/LRCN at ``path`` (the .safetensors, the .json or the stem), in eval
     mode, checked by :func:`check_classifier`; wrap it in
     :class:`pipeline.classify.StreamingClassifier` for frame-by-frame use.
 
-    torch_threads: set torch's intra-op threads first (None: leave them).
+    torch_threads: set torch's intra-op threads first (None: leave them); device: where the
+    model runs (auto|cpu|cuda|mps, :func:`pipeline.classify.train.resolve_device`; None: CPU).
     """
     import torch
 
@@ -62,6 +63,6 @@ def load_classifier(path: str | os.PathLike[str], crop: Any, window: int | None 
     if torch_threads is not None:
         torch.set_num_threads(torch_threads)
     meta = read_meta(st)
-    model = load_model(st)
+    model = load_model(st, device=device)
     check_classifier(meta, int(model.config.n), crop, window, str(path))
     return model

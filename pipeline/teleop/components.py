@@ -22,13 +22,15 @@ from pipeline.teleop.workspace import GridClamp
 from study.vocabulary import TPS_PM, mapping_name
 
 
-def load_streaming_classifier(path: str | os.PathLike[str], cfg: TeleopConfig) -> Any:
+def load_streaming_classifier(path: str | os.PathLike[str], cfg: TeleopConfig,
+                              device: str | None = None) -> Any:
     """A :class:`pipeline.classify.StreamingClassifier` for the model at ``path``, checked
     against the loop's crop and window (:func:`pipeline.classify.deploy.load_classifier`)."""
     from pipeline.classify import StreamingClassifier
     from pipeline.classify.deploy import load_classifier
 
-    return StreamingClassifier(load_classifier(path, cfg.crop, cfg.window, cfg.torch_threads))
+    return StreamingClassifier(load_classifier(path, cfg.crop, cfg.window, cfg.torch_threads,
+                                               device=device))
 
 
 @dataclass

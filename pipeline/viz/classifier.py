@@ -78,6 +78,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     which.add_argument("--first-episode", action="store_true",
                        help="the first episode of the hand dataset (whatever its ids)")
     p.add_argument("--out", type=Path, required=True, help="output .rrd")
+    p.add_argument("--device", choices=("auto", "cpu", "cuda", "mps"), default="auto",
+                   help="where the model runs: auto (CUDA when torch sees it), cpu, cuda, mps")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -92,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
         if not sep:
             raise UserError(f"--episode {args.episode!r}: expected PARTICIPANT_EPISODE like "
                             "syn01_e1")
-    model = load_model(args.model)
+    model = load_model(args.model, device=args.device)
     table, crops = episode_predictions(model, data.frames, data.index, participant, episode)
     out = log_predictions(table, crops, args.out, args.episode)
     labelled = table[table["label"] >= 0]
