@@ -40,6 +40,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--discard-stale", action="store_true",
                    help="delete run records made from another dataset instead of stopping")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--paper-exact", action="store_true",
+                   help="keep the grid's final models trained exactly as the paper's method "
+                        "(skip the deployed models' budget and augmentation, classifier.deploy)")
 
 
 def _list(prof, families: tuple[str, ...]) -> None:
@@ -89,5 +92,8 @@ def run(args: argparse.Namespace) -> int:
         parts = [f"{f} {entry[f]['accuracy']:.2f}%" for f in families if entry.get(f)]
         parts.append(f"baseline {entry['baseline']['accuracy']:.2f}%")
         print(f"{p}: " + ", ".join(parts))
+    if not args.paper_exact and set(families) == set(prof.grids):
+        from pipeline.classify.deploy import deploy_cli_step
+        deploy_cli_step(args.profile, data, args.models, args.tables, summary, prof.seed)
     print(f"tables in {args.tables}, models in {args.models}")
     return 0

@@ -73,7 +73,8 @@ def _pairs(v: Any, what: str) -> tuple:
 def load_classifier_profile(name: str) -> ClassifierProfile:
     """Read and check the ``classifier`` section of profile ``name``."""
     sec = profile_section(name, "classifier")
-    known = {"seed", "protocols", "test_n", "train", "cnn", "lrcn", "seqlen", "top"}
+    known = {"seed", "protocols", "test_n", "train", "cnn", "lrcn", "seqlen", "top", "augment",
+             "deploy", "generalisation"}  # read by pipeline.classify.deploy and .generalise
     unknown = set(sec) - known
     if unknown:
         raise UserError(f"profile {name!r} classifier: unknown keys {sorted(unknown)}")

@@ -13,6 +13,7 @@ into windows, which is exact (no dropout in eval mode) and n times cheaper for t
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, fields
 from typing import Any
 
@@ -107,11 +108,36 @@ def _batches(n_windows: int, cfg: TrainConfig, rng: np.random.Generator) -> list
     return [order[i:i + cfg.batch_size] for i in range(0, len(order), cfg.batch_size)]
 
 
-def fit(model: CNN | LRCN, data: WindowSet, cfg: TrainConfig, seed: int) -> dict[str, Any]:
+#: augmentation hook: (crops (M, 50, 50) uint8, group (M,) int, rng) -> augmented crops;
+#: crops of one group (a window, or a block of overlapping windows) share one transform
+Augment = Callable[[np.ndarray, np.ndarray, np.random.Generator], np.ndarray]
+
+
+def _forward_augmented(model: CNN | LRCN, frames: np.ndarray, rows: np.ndarray, share: bool,
+                       augment: Augment, rng: np.random.Generator) -> torch.Tensor:
+    """Like :func:`forward_rows`, on crops augmented once per window (or per shared block)."""
+    if isinstance(model, CNN):
+        rows = rows[:, -1:]
+    b, n = rows.shape
+    if share:  # windows of one block end at consecutive rows and share their frames
+        group = np.concatenate([[0], np.cumsum(np.diff(rows[:, -1]) != 1)])
+    else:
+        group = np.arange(b)
+    keys = group[:, None] * len(frames) + rows
+    uniq, inv = np.unique(keys, return_inverse=True)
+    crops = augment(np.asarray(frames[uniq % len(frames)]), uniq // len(frames), rng)
+    z = model.per_frame(_to_tensor(np.ascontiguousarray(crops)))
+    return model.from_per_frame(z[torch.from_numpy(inv.reshape(b, n))])
+
+
+def fit(model: CNN | LRCN, data: WindowSet, cfg: TrainConfig, seed: int,
+        augment: Augment | None = None) -> dict[str, Any]:
     """Train ``model`` in place on ``data``; returns the per-epoch training loss and timings.
 
     ``seed`` drives the batch order; the caller seeds torch (initial weights, dropout masks).
+    ``augment`` (default none: the paper's method) transforms each batch's crops.
     """
+    aug_rng = np.random.default_rng([seed, 0xA06])
     if len(data) == 0:
         raise UserError("training fold has no labelled windows")
     rng = np.random.default_rng(seed)
@@ -124,7 +150,11 @@ def fit(model: CNN | LRCN, data: WindowSet, cfg: TrainConfig, seed: int) -> dict
     for _ in range(cfg.epochs):
         total, count = 0.0, 0
         for idx in _batches(len(data), cfg, rng):
-            logits = forward_rows(model, data.frames, data.rows[idx], share=cfg.block > 1)
+            if augment is None:
+                logits = forward_rows(model, data.frames, data.rows[idx], share=cfg.block > 1)
+            else:
+                logits = _forward_augmented(model, data.frames, data.rows[idx], cfg.block > 1,
+                                            augment, aug_rng)
             loss = loss_fn(logits, labels[idx])
             opt.zero_grad(set_to_none=True)
             loss.backward()

@@ -257,14 +257,24 @@ def _window_intrinsics(intr: Intrinsics, u: float, v: float) -> Intrinsics:
     return Intrinsics(intr.fx, intr.fy, intr.cx - u0, intr.cy - v0, _WINDOW_PX, _WINDOW_PX)
 
 
-def record_bank(participant: object, model: object, frames: int, seed: int,
-                crop_cfg: object | None = None) -> HandBank:
-    """Render, crop and classify ``frames`` frames of the participant's grab cycles.
+@dataclass
+class BankCrops:
+    """A rendered, cropped bank before classification: closure (T,), phase (T,), crops
+    (T, 50, 50) uint8 {0, 1} and valid (T,) bool (False where the crop was lost)."""
 
-    model: a trained CNN/LRCN (``pipeline.classify.load_model``). The depth image is rendered
-    only in a window around the hand (identical pixels to the full image there).
+    closure: np.ndarray
+    phase: np.ndarray
+    crops: np.ndarray
+    valid: np.ndarray
+
+
+def render_bank(participant: object, frames: int, seed: int, crop_cfg: object | None = None,
+                sensor: object | None = None) -> BankCrops:
+    """Render and crop ``frames`` frames of the participant's grab cycles.
+
+    The depth image is rendered only in a window around the hand (identical pixels to the
+    full image there). sensor: a ``pipeline.synth.render.SensorModel`` (default Kinect v2).
     """
-    from pipeline.classify import StreamingClassifier
     from pipeline.hands import CropConfig, crop_hand
     from pipeline.synth.body import BodyPose, camera_from_room, pose_body
     from pipeline.synth.render import (
@@ -289,11 +299,10 @@ def record_bank(participant: object, model: object, frames: int, seed: int,
     for normal, point in (((0.0, 0.0, 1.0), (0.0, 0.0, wall)), ((0.0, 1.0, 0.0), (0, 0, 0))):
         nv = R @ np.array(normal)
         planes.append((nv, float(nv @ (R @ (np.array(point, dtype=float) - c0)))))
-    sensor = SensorModel()
+    sensor = sensor if sensor is not None else SensorModel()
     cfg = crop_cfg if crop_cfg is not None else CropConfig()
-    clf = StreamingClassifier(model)  # type: ignore[arg-type]
-    p = np.full(n, np.nan)
-    lost = False
+    crops = np.zeros((n, cfg.size, cfg.size), dtype=np.uint8)  # type: ignore[attr-defined]
+    valid = np.zeros(n, dtype=bool)
     hand_j = JOINT["HandRight"]
     for t in range(n):
         pose = BodyPose(hand_rs=hand[t], closure=float(closure[t]), wrist_roll=float(roll[t]),
@@ -308,14 +317,35 @@ def record_bank(participant: object, model: object, frames: int, seed: int,
         part = np.full(depth.shape, -1, dtype=np.int8)
         splat_capsules(depth, cos, part, geom, intr)
         crop = crop_hand(sensor_depth_mm(depth, cos, rng, sensor), joints, intr, cfg)
-        if crop.valid:
-            if lost:
-                clf.reset()  # as the teleop loop does after a lost crop
-                lost = False
-            p[t] = clf.push(crop.image)
-        else:
-            lost = True
-    return HandBank(closure, p, phase, int(model.config.n))  # type: ignore[attr-defined]
+        crops[t], valid[t] = crop.image, crop.valid
+    return BankCrops(closure, phase, crops, valid)
+
+
+def classify_bank(bank: BankCrops, model: object) -> np.ndarray:
+    """P(closed) (T,) of ``model`` on a rendered bank, NaN where the crop was lost.
+
+    Streams as the teleop loop does: the window restarts after every lost crop (each run of
+    valid crops is one ``predict_episode``, which equals ``StreamingClassifier.push`` after
+    a reset).
+    """
+    from pipeline.classify import predict_episode
+
+    p = np.full(len(bank.valid), np.nan)
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], bank.valid.astype(np.int8), [0]])))
+    for a, b in zip(edges[::2], edges[1::2], strict=True):
+        p[a:b] = predict_episode(model, bank.crops[a:b])  # type: ignore[arg-type]
+    return p
+
+
+def record_bank(participant: object, model: object, frames: int, seed: int,
+                crop_cfg: object | None = None, sensor: object | None = None) -> HandBank:
+    """Render, crop and classify ``frames`` frames of the participant's grab cycles.
+
+    model: a trained CNN/LRCN (``pipeline.classify.load_model``).
+    """
+    bank = render_bank(participant, frames, seed, crop_cfg, sensor)
+    return HandBank(bank.closure, classify_bank(bank, model), bank.phase,
+                    int(model.config.n))  # type: ignore[attr-defined]
 
 
 def load_classifier(path: str | os.PathLike[str]) -> object:

@@ -63,6 +63,39 @@ class BodyPose:
     sway: np.ndarray = field(default_factory=lambda: np.zeros(3))
     lean: float = 0.0
     twist: float = 0.0
+    shape: HandShape | None = None  # finger/thumb/sleeve variation (None = the default hand)
+
+
+@dataclass(frozen=True)
+class HandShape:
+    """Variation of one hand beyond its closure (domain randomisation, docs/synthetic-data.md).
+
+    spin: in-plane rotation of the hand about the torso's forward axis, rad (0 = fingers up);
+    curl: (4,) extra flexion of index..little as a fraction of the remaining range (partial
+        curls of an open hand; a finger at closure c is drawn at c + curl (1 - c));
+    spread: factor on the open hand's finger abduction (0 = together, 1 = default);
+    finger_scale: factor on finger lengths; thumb_deg: angle of the open thumb from the
+        fingers (small = tucked along the palm, 50 = default, 75 = out);
+    forearm_scale: factor on the forearm's radius (sleeves, muscle);
+    object_radius_m: radius of a held cylinder across the palm (0 = none), drawn when the
+        hand is more than half closed.
+    """
+
+    spin: float = 0.0
+    curl: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    spread: float = 1.0
+    finger_scale: float = 1.0
+    thumb_deg: float = 50.0
+    forearm_scale: float = 1.0
+    object_radius_m: float = 0.0
+
+    def finger_closure(self, closure: float) -> np.ndarray:
+        """(4,) closure of index..little for the hand's closure ``closure``."""
+        c = float(np.clip(closure, 0.0, 1.0))
+        return np.clip(c + np.asarray(self.curl) * (1.0 - c), 0.0, 1.0)
+
+
+DEFAULT_SHAPE = HandShape()
 
 
 @dataclass
@@ -117,7 +150,8 @@ def _two_link(shoulder: np.ndarray, wrist: np.ndarray, l1: float, l2: float,
     return shoulder + a * e + r * p, wrist
 
 
-def _hand_parts(person: Person, closure: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _hand_parts(person: Person, closure: float,
+                shape: HandShape = DEFAULT_SHAPE) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Capsules of a right hand in its own frame (x thumb side, y fingers, z palm normal).
 
     Returns a (K, 3), b (K, 3), radius (K,); the wrist is the origin.
@@ -131,10 +165,11 @@ def _hand_parts(person: Person, closure: float) -> tuple[np.ndarray, np.ndarray,
             a.append(c)
             b.append(c)
             r.append(0.22 * W)
-    flex = closure * _FIST_FLEXION
+    fingers = shape.finger_closure(closure)
     for k in range(4):
+        flex = fingers[k] * _FIST_FLEXION
         base = np.array([(0.375 - 0.25 * k) * W, palm_len, 0.0])
-        spread = _FINGER_SPREAD[k] * (1.0 - closure)
+        spread = _FINGER_SPREAD[k] * shape.spread * (1.0 - fingers[k])
         direction = np.array([np.sin(-spread), np.cos(spread), 0.0])
         angle = 0.0
         p = base
@@ -142,14 +177,16 @@ def _hand_parts(person: Person, closure: float) -> tuple[np.ndarray, np.ndarray,
             angle += flex[j]
             # flexion curls the finger towards the palm side (+z)
             d = np.cos(angle) * direction + np.sin(angle) * np.array([0.0, 0.0, 1.0])
-            q = p + d * _FINGER_LENGTH[k] * _PHALANX_SPLIT[j] * L
+            q = p + d * _FINGER_LENGTH[k] * _PHALANX_SPLIT[j] * L * shape.finger_scale
             a.append(p)
             b.append(q)
             r.append(0.085 * W * (1.0 - 0.12 * j))
             p = q
     # thumb: from the palm's thumb side, outwards and up; folds across the palm when closed
+    closure = float(np.clip(closure, 0.0, 1.0))
     t0 = np.array([0.42 * W, 0.2 * palm_len, 0.01])
-    open_dir = np.array([np.sin(np.deg2rad(50)), np.cos(np.deg2rad(50)), 0.15])
+    th = np.deg2rad(shape.thumb_deg)
+    open_dir = np.array([np.sin(th), np.cos(th), 0.15 + 0.3 * max(0.0, 0.7 - th)])
     closed_dir = np.array([-0.55, 0.45, 0.7])
     d1 = (1 - closure) * open_dir + closure * closed_dir
     d1 /= np.linalg.norm(d1)
@@ -170,8 +207,8 @@ def _hand_centre(a: np.ndarray, b: np.ndarray, r: np.ndarray) -> np.ndarray:
     return (mid * vol[:, None]).sum(0) / vol.sum()
 
 
-def _open_hand_offset(person: Person) -> np.ndarray:
-    a, b, r = _hand_parts(person, 0.0)
+def _open_hand_offset(person: Person, shape: HandShape = DEFAULT_SHAPE) -> np.ndarray:
+    a, b, r = _hand_parts(person, 0.0, shape)
     return _hand_centre(a, b, r)
 
 
@@ -204,14 +241,15 @@ def pose_body(person: Person, pose: BodyPose) -> BodyGeometry:
         loc[JOINT[f"Foot{side}"]] = up(_FOOT, x=x, z=0.08)
 
     # right arm: wrist placed so the open hand's centre lands on the target
-    hand_R = U @ _rot(_UP, 0.0) @ np.column_stack([_LEFT, _UP, _FWD])  # hand axes in local
+    shape = pose.shape or DEFAULT_SHAPE
+    hand_R = U @ _rot(_FWD, shape.spin) @ np.column_stack([_LEFT, _UP, _FWD])  # hand axes
     hand_R = hand_R @ _rot(np.array([0.0, 1.0, 0.0]), pose.wrist_roll) \
         @ _rot(np.array([1.0, 0.0, 0.0]), -pose.wrist_pitch)
     target = sr + U @ np.asarray(pose.hand_rs, dtype=float)
-    wrist_goal = target - hand_R @ _open_hand_offset(person)
+    wrist_goal = target - hand_R @ _open_hand_offset(person, shape)
     elbow_r, wrist_r = _two_link(sr, wrist_goal, person.upper_arm_m, person.forearm_m,
                                  U @ np.array([-0.45, -1.0, -0.35]))
-    ha, hb, hr = _hand_parts(person, float(np.clip(pose.closure, 0.0, 1.0)))
+    ha, hb, hr = _hand_parts(person, float(np.clip(pose.closure, 0.0, 1.0)), shape)
     ha, hb = wrist_r + ha @ hand_R.T, wrist_r + hb @ hand_R.T
     loc[JOINT["ElbowRight"]], loc[JOINT["WristRight"]] = elbow_r, wrist_r
     loc[JOINT["HandRight"]] = _hand_centre(ha, hb, hr)
@@ -246,8 +284,9 @@ def pose_body(person: Person, pose: BodyPose) -> BodyGeometry:
     cap(j[JOINT["SpineShoulder"]], j[JOINT["Head"]] - U @ up(0.05), 0.03 * H)
     cap(j[JOINT["Head"]], j[JOINT["Head"]], 0.062 * H)
     for side in ("Left", "Right"):
-        cap(j[JOINT[f"Shoulder{side}"]], j[JOINT[f"Elbow{side}"]], 0.026 * H)
-        cap(j[JOINT[f"Elbow{side}"]], j[JOINT[f"Wrist{side}"]], 0.019 * H)
+        fore = shape.forearm_scale if side == "Right" else 1.0
+        cap(j[JOINT[f"Shoulder{side}"]], j[JOINT[f"Elbow{side}"]], 0.026 * H * fore ** 0.5)
+        cap(j[JOINT[f"Elbow{side}"]], j[JOINT[f"Wrist{side}"]], 0.019 * H * fore)
         cap(j[JOINT[f"Hip{side}"]], j[JOINT[f"Knee{side}"]], 0.04 * H)
         cap(j[JOINT[f"Knee{side}"]], j[JOINT[f"Ankle{side}"]], 0.028 * H)
         cap(j[JOINT[f"Ankle{side}"]], j[JOINT[f"Foot{side}"]], 0.022 * H)
@@ -255,6 +294,11 @@ def pose_body(person: Person, pose: BodyPose) -> BodyGeometry:
         PART_LEFT_HAND)
     for i, (p, q, rad) in enumerate(zip(ha, hb, hr, strict=True)):
         cap(p, q, float(rad), PART_RIGHT_HAND, _PALM_RELIEF if i < _N_PALM else 1.0)
+    if shape.object_radius_m > 0 and pose.closure > 0.5:  # a cylinder held across the palm
+        ro = shape.object_radius_m
+        mid = np.array([0.0, 0.62 * 0.47 * person.hand_length_m, ro + 0.012])
+        half = np.array([0.75 * person.hand_width_m, 0.0, 0.0])
+        cap(wrist_r + hand_R @ (mid - half), wrist_r + hand_R @ (mid + half), ro)
 
     a = np.array([c[0] for c in caps])
     b = np.array([c[1] for c in caps])

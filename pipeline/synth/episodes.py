@@ -10,15 +10,18 @@ Labels are the hand's actual closure (closed when more than half way to a fist).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
 from pipeline.episode import Episode, EpisodeMeta
 from pipeline.kinect import FPS, JOINT, KINECT_V2, N_JOINTS, Intrinsics
 from pipeline.synth.body import BodyPose, camera_from_room, pose_body
+from pipeline.synth.domain import DomainConfig, EpisodeDomain, draw_domain, teleop_point
 from pipeline.synth.people import Person
 from pipeline.synth.render import (
+    SENSORS,
     Box,
     SensorModel,
     render_background,
@@ -26,7 +29,7 @@ from pipeline.synth.render import (
     splat_capsules,
 )
 
-GENERATOR = "pipeline.synth/1"
+GENERATOR = "pipeline.synth/2"
 
 
 @dataclass(frozen=True)
@@ -42,6 +45,8 @@ class SynthConfig:
     glitch_per_s: float = 1 / 15  # rate of short hand-joint jumps (tracker snapping)
     left_hand_near_p: float = 0.18  # chance per cycle that the left hand comes up near
     rest_near_body_p: float = 0.2  # chance per cycle of a pause with the hand near the chest
+    domain: dict[str, Any] | None = None  # domain randomisation (pipeline.synth.domain);
+    # None = the original generator's upright Kinect v2 hands
 
 
 def _ou(rng: np.random.Generator, n: int, sigma: float, tau_frames: float) -> np.ndarray:
@@ -65,14 +70,21 @@ class _Timeline:
     hand: np.ndarray  # (T, 3) hand centre target, torso frame w.r.t. right shoulder
     closure: np.ndarray  # (T,)
     left: list[np.ndarray | None]  # per frame left-hand target or None
+    held: np.ndarray  # (T,) bool: the hand is closed around an object
 
 
 def choreograph(person: Person, start_right: bool, n_frames: int, cfg: SynthConfig,
-                rng: np.random.Generator) -> _Timeline:
-    """Hand trajectory and closure of one grab-and-release episode (``n_frames`` frames)."""
+                rng: np.random.Generator, dom: EpisodeDomain | None = None) -> _Timeline:
+    """Hand trajectory and closure of one grab-and-release episode (``n_frames`` frames).
+
+    dom: the episode's randomised factors: grab/release points in the teleoperation region
+    with ``dom.teleop_pose_p``, grabs around an object, an open hand's residual closure.
+    """
     reach = person.comfortable_reach_m
 
     def side_point(right: bool) -> np.ndarray:
+        if dom is not None and rng.random() < dom.teleop_pose_p:
+            return teleop_point(person, rng)
         if right:
             d = np.array([-0.45, -0.12, 0.88])
             k = rng.uniform(0.78, 0.95)
@@ -84,18 +96,26 @@ def choreograph(person: Person, start_right: bool, n_frames: int, cfg: SynthConf
 
     hand = np.empty((n_frames, 3))
     closure = np.zeros(n_frames)
+    held = np.zeros(n_frames, dtype=bool)
     left: list[np.ndarray | None] = [None] * n_frames
     t = 0
     here = start_right
     pos = side_point(here)
-    c = 0.0
+    open_c = dom.open_closure if dom is not None else 0.0
+    c = open_c
+    holding = False
+
+    def grab_closure() -> float:
+        nonlocal holding
+        holding = dom is not None and rng.random() < dom.object_p
+        return float(rng.uniform(*dom.grip_closure)) if holding else 1.0
 
     def hold(frames: int) -> None:
         nonlocal t
         for _ in range(frames):
             if t >= n_frames:
                 return
-            hand[t], closure[t] = pos, c
+            hand[t], closure[t], held[t] = pos, c, holding
             t += 1
 
     def transition(target: float) -> None:
@@ -108,6 +128,7 @@ def choreograph(person: Person, start_right: bool, n_frames: int, cfg: SynthConf
             s = (i + 1) / frames
             hand[t] = pos
             closure[t] = c0 + (target - c0) * (3 * s * s - 2 * s ** 3)
+            held[t] = holding
             t += 1
         c = target
 
@@ -121,6 +142,7 @@ def choreograph(person: Person, start_right: bool, n_frames: int, cfg: SynthConf
             s = _min_jerk(np.array((i + 1) / frames))
             hand[t] = start + (to - start) * s
             closure[t] = c
+            held[t] = holding
             t += 1
         pos = to
 
@@ -128,11 +150,12 @@ def choreograph(person: Person, start_right: bool, n_frames: int, cfg: SynthConf
     while t < n_frames:
         cycle_start = t
         hold(int(rng.uniform(0.3, 0.9) * fps))
-        transition(1.0)  # grab
+        transition(grab_closure())  # grab
         hold(int(rng.uniform(0.15, 0.5) * fps))
         move(side_point(not here))
         hold(int(rng.uniform(0.2, 0.6) * fps))
-        transition(0.0)  # release
+        transition(open_c)  # release
+        holding = False
         hold(int(rng.uniform(0.2, 0.6) * fps))
         if rng.random() < cfg.rest_near_body_p:  # a pause with the hand close to the chest
             rest = np.array([rng.uniform(-0.15, 0.1), rng.uniform(-0.35, -0.2),
@@ -141,7 +164,7 @@ def choreograph(person: Person, start_right: bool, n_frames: int, cfg: SynthConf
             if rng.random() < 0.5:
                 transition(1.0)
                 hold(int(rng.uniform(0.3, 0.8) * fps))
-                transition(0.0)
+                transition(open_c)
             hold(int(rng.uniform(0.3, 0.8) * fps))
         move(side_point(here))
         if rng.random() < cfg.left_hand_near_p:  # the other hand comes up near this cycle
@@ -152,7 +175,7 @@ def choreograph(person: Person, start_right: bool, n_frames: int, cfg: SynthConf
                                rng.uniform(0.25, 0.4)])
             for i in range(s0, min(s0 + span, n_frames)):
                 left[i] = target
-    return _Timeline(hand, closure, left)
+    return _Timeline(hand, closure, left, held)
 
 
 def _room(person: Person, rng: np.random.Generator) -> tuple[list, list[Box]]:
@@ -209,17 +232,25 @@ def _tracking_noise(person: Person, n: int, cfg: SynthConfig,
 
 
 def generate_episode(person: Person, episode_index: int, cfg: SynthConfig,
-                     intr: Intrinsics = KINECT_V2, sensor: SensorModel = SensorModel(),
+                     intr: Intrinsics = KINECT_V2, sensor: SensorModel | None = None,
                      n_frames: int | None = None) -> tuple[Episode, np.ndarray]:
     """Render one episode of ``person``; deterministic for (person.seed, episode_index).
 
-    Returns the episode and the true hand closure per frame (T,) in [0, 1].
+    sensor: the depth sensor model (default: the episode's drawn sensor profile, Kinect v2
+    without domain randomisation). Returns the episode and the true hand closure per frame
+    (T,) in [0, 1] (the mean closure of the four fingers as rendered).
     """
+    dcfg = DomainConfig.from_dict(cfg.domain)
+    dom = draw_domain(person, episode_index, dcfg) if dcfg.enabled else None
+    if dom is not None:
+        person = dom.person
+        sensor = sensor or SENSORS[dom.sensor]
+    sensor = sensor or SensorModel()
     rng = np.random.default_rng(np.random.SeedSequence([person.seed, episode_index]))
     if n_frames is None:
         n_frames = int(np.clip(rng.normal(cfg.mean_frames, 0.06 * cfg.mean_frames), 60, None))
     start_right = episode_index % 2 == 0
-    tl = choreograph(person, start_right, n_frames, cfg, rng)
+    tl = choreograph(person, start_right, n_frames, cfg, rng, dom)
     planes, boxes = _room(person, rng)
     bg_depth, bg_cos = render_background(intr, planes, boxes)
     # slow postural motion: sway, lean, torso twist that follows the reach, wrist motion
@@ -229,6 +260,16 @@ def generate_episode(person: Person, episode_index: int, cfg: SynthConfig,
     roll = np.deg2rad(rng.normal(0, 8)) + _ou(rng, n_frames, np.deg2rad(14), 25.0)
     pitch = np.deg2rad(rng.normal(5, 6)) + _ou(rng, n_frames, np.deg2rad(9), 25.0)
     noise, lost = _tracking_noise(person, n_frames, cfg, rng)
+    shapes = [None] * n_frames
+    closure = tl.closure
+    if dom is not None:
+        roll = roll + dom.roll
+        pitch = pitch + dom.pitch
+        spin = dom.shape.spin + _ou(rng, n_frames, dom.spin_wobble, 30.0)
+        shapes = [replace(dom.shape, spin=float(spin[t]),
+                          object_radius_m=dom.object_radius_m if tl.held[t] else 0.0)
+                  for t in range(n_frames)]
+        closure = np.array([float(np.mean(dom.shape.finger_closure(c))) for c in tl.closure])
 
     depth_mm = np.empty((n_frames, intr.height, intr.width), dtype=np.uint16)
     joints = np.empty((n_frames, N_JOINTS, 3))
@@ -237,7 +278,7 @@ def generate_episode(person: Person, episode_index: int, cfg: SynthConfig,
         pose = BodyPose(hand_rs=tl.hand[t], closure=float(tl.closure[t]),
                         wrist_roll=float(roll[t]), wrist_pitch=float(pitch[t]),
                         left_hand_rs=tl.left[t], sway=sway[t], lean=float(lean[t]),
-                        twist=float(twist[t]))
+                        twist=float(twist[t]), shape=shapes[t])
         geom = pose_body(person, pose)
         depth = bg_depth.copy()
         cos = bg_cos.copy()
@@ -245,13 +286,14 @@ def generate_episode(person: Person, episode_index: int, cfg: SynthConfig,
         splat_capsules(depth, cos, part_map, geom, intr)
         depth_mm[t] = sensor_depth_mm(depth, cos, rng, sensor)
         joints[t] = np.where(lost[t][:, None], np.nan, geom.joints + noise[t])
-    labels = (tl.closure > cfg.closed_threshold).astype(np.int8)
+    labels = (closure > cfg.closed_threshold).astype(np.int8)
     meta = EpisodeMeta(participant=person.pid, episode=f"e{episode_index + 1}", fps=FPS,
                        kind="hands", generator=GENERATOR, seed=person.seed, n_frames=n_frames,
                        extra={"start_side": "right" if start_right else "left",
                               "height_m": f"{person.height_m:.3f}",
-                              "distance_m": f"{person.distance_m:.3f}"})
+                              "distance_m": f"{person.distance_m:.3f}",
+                              **(dom.meta() if dom is not None else {})})
     stamps = (np.arange(n_frames) * (1e9 / FPS)).astype(np.int64) + 1_700_000_000 * 10**9
     ep = Episode(meta=meta, stamps_ns=stamps, joints=joints, depth_mm=depth_mm,
                  labels=labels, intrinsics=intr)
-    return ep, tl.closure
+    return ep, closure

@@ -13,6 +13,17 @@ versus time-of-flight Kinect", CVIU 2015, and Fankhauser et al., ICAR 2015):
   away) and random drop-outs;
 - flying pixels at depth discontinuities: mixed returns between foreground and background;
 - no reading outside 0.5-4.5 m.
+
+Other sensors, as profiles of the same renderer (:data:`SENSORS`, used for domain
+randomisation and the cross-sensor test; the image geometry stays the Kinect v2's, the
+crop's ``b = K / d`` makes the hand's size independent of it):
+- ``kinect_v1`` / ``xtion`` (structured light): depth from disparity ``d = f b / z`` quantised
+  to 1/8 pixel (Khoshelham & Elberink, Sensors 2012: sigma_z ~ 1.4 mm * z^2 + 1/8-px steps),
+  disparity noise, the projector's shadow (no reading on the far side of every foreground
+  edge, as wide as the disparity jump) and blob-shaped holes;
+- ``stereo`` (active stereo, RealSense D4xx / SR3xx-like): depth noise growing with z^2 from
+  sub-pixel matching error, foreground fattening at edges (the matching window straddles the
+  edge), an occlusion band on the other side and patchy holes.
 """
 
 from __future__ import annotations
@@ -37,6 +48,28 @@ class SensorModel:
     edge_jump_m: float = 0.08  # depth step that makes a discontinuity
     slope_jump_m: float = 0.02  # depth range over 3x3 pixels above which grazing drops out
     flying_rate: float = 0.45  # fraction of discontinuity pixels returning a mixed depth
+    kind: str = "tof"  # "tof" (Kinect v2), "structured" (Kinect v1, Xtion), "stereo"
+    focal_baseline_px_m: float = 0.0  # f * b of the disparity sensors, pixel * metre
+    disparity_step_px: float = 0.125  # disparity quantisation (structured light)
+    disparity_noise_px: float = 0.0  # std of the disparity error, pixels
+    shadow: bool = False  # projector shadow / stereo occlusion band beside foreground edges
+    hole_blobs: float = 0.0  # fraction of the image lost in blob-shaped holes
+    fatten_px: int = 0  # foreground fattening at edges (stereo matching window), pixels
+
+
+#: sensor profiles of the renderer (name -> model); ``kinect_v2`` is the default
+SENSORS: dict[str, SensorModel] = {
+    "kinect_v2": SensorModel(),
+    "kinect_v1": SensorModel(kind="structured", focal_baseline_px_m=0.075 * 580.0,
+                             disparity_noise_px=0.07, shadow=True, hole_blobs=0.01,
+                             dropout_rate=0.001, flying_rate=0.1),
+    "xtion": SensorModel(kind="structured", focal_baseline_px_m=0.075 * 570.0,
+                         disparity_noise_px=0.1, shadow=True, hole_blobs=0.02,
+                         dropout_rate=0.002, flying_rate=0.1),
+    "stereo": SensorModel(kind="stereo", focal_baseline_px_m=0.050 * 385.0,
+                          disparity_noise_px=0.08, shadow=True, hole_blobs=0.03,
+                          dropout_rate=0.003, flying_rate=0.05, fatten_px=2),
+}
 
 
 @dataclass(frozen=True)
@@ -131,9 +164,51 @@ def splat_capsules(depth: np.ndarray, cos: np.ndarray, part_map: np.ndarray,
         part_map[v0:v1, u0:u1][closer] = geom.part[k]
 
 
+def _disparity_depth(z: np.ndarray, rng: np.random.Generator,
+                     sensor: SensorModel) -> tuple[np.ndarray, np.ndarray]:
+    """Structured-light / stereo depth (H, W) metres and its missing pixels (H, W) bool."""
+    fb = sensor.focal_baseline_px_m
+    finite = np.isfinite(z) & (z > 0)
+    disp = np.where(finite, fb / np.where(finite, z, 1.0), 0.0).astype(np.float32)
+    missing = ~finite
+    if sensor.shadow:
+        # a pixel is hidden from the projector (or the second camera) when a pixel k columns
+        # to its right is nearer by k pixels of disparity or more
+        k_max = int(min(np.ceil(disp.max() - disp[finite].min()), 64)) if finite.any() else 0
+        for k in range(1, k_max + 1):
+            missing[:, :-k] |= disp[:, k:] >= disp[:, :-k] + k
+    if sensor.fatten_px:  # the matching window carries the nearer surface over the edge
+        kernel = np.ones((1, 2 * sensor.fatten_px + 1), np.uint8)
+        near = cv2.dilate(disp, kernel)
+        jump = near - disp > 0.02 * near
+        disp = np.where(jump & (rng.random(z.shape, dtype=np.float32) < 0.7), near, disp)
+    disp = disp + sensor.disparity_noise_px * rng.standard_normal(z.shape, dtype=np.float32)
+    if sensor.kind == "structured":
+        disp = np.round(disp / sensor.disparity_step_px) * sensor.disparity_step_px
+    if sensor.hole_blobs > 0:  # blob-shaped holes: a smoothed random field above a level
+        field = cv2.GaussianBlur(rng.standard_normal(z.shape, dtype=np.float32), (0, 0), 3.0)
+        missing |= field > np.quantile(field, 1.0 - sensor.hole_blobs)
+    with np.errstate(divide="ignore"):
+        out = np.where(disp > 0.5, fb / np.maximum(disp, 1e-6), np.inf)
+    return out.astype(np.float32), missing | (disp <= 0.5)
+
+
 def sensor_depth_mm(depth: np.ndarray, cos: np.ndarray, rng: np.random.Generator,
                     sensor: SensorModel) -> np.ndarray:
-    """Apply the time-of-flight artefacts to true depth (H, W) metres -> uint16 millimetres."""
+    """Apply the sensor's artefacts to true depth (H, W) metres -> uint16 millimetres."""
+    if sensor.kind in ("structured", "stereo"):
+        z, missing = _disparity_depth(depth.astype(np.float32), rng, sensor)
+        zf = np.where(np.isfinite(z), z, 0.0).astype(np.float32)
+        kernel = np.ones((3, 3), np.uint8)
+        steep = (cv2.dilate(zf, kernel) - cv2.erode(zf, kernel)) > sensor.slope_jump_m
+        p_drop = np.where(steep, np.clip((sensor.grazing_cos - cos) / sensor.grazing_cos,
+                                         0.0, 1.0) * 0.6, 0.0)
+        drop = missing | (rng.random(z.shape, dtype=np.float32) < (p_drop + sensor.dropout_rate))
+        drop |= ~np.isfinite(z) | (z < DEPTH_MIN_M) | (z > DEPTH_MAX_M)
+        mm = np.rint(np.where(drop, 0.0, z) * 1000.0)
+        return mm.astype(np.uint16)
+    if sensor.kind != "tof":
+        raise ValueError(f"sensor kind {sensor.kind!r}: expected tof, structured or stereo")
     z = depth.astype(np.float32)
     # flying pixels: mixed returns on both sides of a depth discontinuity
     kernel = np.ones((3, 3), np.uint8)

@@ -1,0 +1,130 @@
+"""Training augmentation of binary hand crops, one transform per window (profile ``classifier.augment``).
+
+What it imitates, per factor:
+
+- **rotation** (up to ``rotation_deg``): hands rotated in the image plane (forearm entering
+  from a corner, fingers sideways);
+- **scale** (``1 +- scale``): an error in the crop side ``b = K / d`` (hand sizes differ, and
+  ``d`` is read from a noisy pixel), so the hand fills more or less of the crop;
+- **shift** (up to ``shift_px``): the tracker's joint jitter moves the crop centre;
+- **erosion / dilation** (up to ``morph_px``): silhouettes thinner or fatter than the
+  renderer's (other sensors' edge behaviour, the 0.2 m band catching more or less forearm);
+- **edge dropouts** (fraction up to ``edge_dropout``) and **pixel dropouts** (up to
+  ``pixel_dropout``): missing readings, on real sensors concentrated at silhouette edges.
+
+The geometric and morphological parameters are drawn once per *group* (a window, or a block
+of overlapping windows that share frames) and applied to each of its frames, so a window
+stays a consistent sequence; dropouts are drawn per frame (sensor noise is per frame).
+Labels are untouched: every transform keeps the hand's state.
+
+cv2 does the warps and morphology (``warpAffine``, ``erode``/``dilate``); crops are warped as
+float and re-binarised at 0.5, as ``pipeline.hands.resample`` does.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields
+from typing import Any
+
+import cv2
+import numpy as np
+
+from pipeline.errors import UserError
+
+
+@dataclass(frozen=True)
+class AugmentConfig:
+    """Ranges of the augmentation (all drawn uniformly per group; 0 turns a factor off)."""
+
+    rotation_deg: float = 90.0  # in-plane rotation, +- degrees
+    scale: float = 0.15  # crop-side error, relative (+-)
+    shift_px: float = 3.0  # crop-centre shift, +- pixels of the 50 x 50 crop
+    morph_px: int = 2  # erosion (negative) or dilation (positive) radius, up to this, pixels
+    edge_dropout: float = 0.3  # up to this fraction of silhouette-edge pixels missing
+    pixel_dropout: float = 0.01  # up to this fraction of all hand pixels missing
+    probability: float = 0.9  # chance that a group is augmented at all (else left as is)
+
+    def __post_init__(self) -> None:
+        bad = [f.name for f in fields(self) if getattr(self, f.name) < 0]
+        if bad or self.scale >= 1 or self.probability > 1 or self.edge_dropout > 1 \
+                or self.pixel_dropout > 1:
+            raise UserError(f"classifier.augment: expected non-negative ranges (scale < 1, "
+                            f"probabilities <= 1); got {asdict(self)}")
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> AugmentConfig:
+        known = {f.name for f in fields(cls)}
+        unknown = set(d) - known
+        if unknown:
+            raise UserError(f"classifier.augment: unknown keys {sorted(unknown)}; expected "
+                            f"some of {sorted(known)}")
+        return cls(**d)
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def _affine(angle_deg: float, scale: float, dx: float, dy: float, size: int) -> np.ndarray:
+    """2 x 3 matrix: rotate and scale about the crop centre, then shift."""
+    c = (size - 1) / 2.0
+    m = cv2.getRotationMatrix2D((c, c), angle_deg, scale)
+    m[:, 2] += (dx, dy)
+    return m
+
+
+_DISKS = {r: cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+          for r in range(1, 8)}
+
+
+def augment_crops(crops: np.ndarray, groups: np.ndarray, cfg: AugmentConfig,
+                  rng: np.random.Generator) -> np.ndarray:
+    """Augmented copy (M, S, S) uint8 {0, 1} of ``crops`` (M, S, S); ``groups`` (M,) int.
+
+    Crops of one group get the same rotation, scale, shift and erosion/dilation.
+    """
+    crops = np.asarray(crops, dtype=np.uint8)
+    out = crops.copy()
+    if len(crops) == 0:
+        return out
+    size = crops.shape[-1]
+    ids, inv = np.unique(np.asarray(groups), return_inverse=True)
+    g = len(ids)
+    on = rng.random(g) < cfg.probability
+    angle = rng.uniform(-cfg.rotation_deg, cfg.rotation_deg, g)
+    scale = 1.0 + rng.uniform(-cfg.scale, cfg.scale, g)
+    shift = rng.uniform(-cfg.shift_px, cfg.shift_px, (g, 2))
+    morph = rng.integers(-cfg.morph_px, cfg.morph_px + 1, g) if cfg.morph_px else np.zeros(g, int)
+    edge_p = rng.uniform(0.0, cfg.edge_dropout, g)
+    pix_p = rng.uniform(0.0, cfg.pixel_dropout, g)
+    mats = [_affine(a, s, dx, dy, size) for a, s, (dx, dy) in zip(angle, scale, shift,
+                                                                   strict=True)]
+    for i in range(len(crops)):
+        k = inv[i]
+        if not on[k]:
+            continue
+        img = cv2.warpAffine(crops[i].astype(np.float32), mats[k], (size, size),
+                             flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+                             borderValue=0.0)
+        b = (img >= 0.5).astype(np.uint8)
+        r = int(morph[k])
+        if r > 0:
+            b = cv2.dilate(b, _DISKS[min(r, 7)])
+        elif r < 0:
+            b = cv2.erode(b, _DISKS[min(-r, 7)])
+        if edge_p[k] > 0 or pix_p[k] > 0:
+            edge = b & (1 - cv2.erode(b, _DISKS[1]))
+            u = rng.random(b.shape)
+            drop = ((edge == 1) & (u < edge_p[k])) | ((b == 1) & (u < pix_p[k]))
+            b[drop] = 0
+        out[i] = b
+    return out
+
+
+def profile_augment(section: dict[str, Any] | None) -> AugmentConfig | None:
+    """The ``classifier.augment`` section as a config; None when absent or ``enabled`` false."""
+    if not section:
+        return None
+    sec = dict(section)
+    if not sec.pop("enabled", True):
+        return None
+    return AugmentConfig.from_dict(sec)

@@ -1,0 +1,151 @@
+"""The deployed hand-state models: a real training budget for the models teleop and the simulation use.
+
+The grid search may be quick (few epochs on a subset of windows: it only ranks
+configurations). The models saved to ``dataset/derived/models/{cnn,lrcn}.*`` are the ones the
+gripper obeys, so they are trained afterwards with the profile's ``classifier.deploy``
+section: a configuration per family (``"selected"`` = the grid's best by the paper's
+protocol, ``"paper"`` = the paper's best of Tables 1-2, or an explicit configuration), a
+number of epochs over **all** valid labelled windows, and the training augmentation of
+:mod:`pipeline.classify.augment`. The two families train side by side in two processes with
+one torch thread each (the 2-core budget of ``make all``).
+
+``python -m pipeline grid --paper-exact`` skips this step, so the saved models are the grid's
+final models trained exactly as the paper's method (no augmentation).
+"""
+
+from __future__ import annotations
+
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any, Final
+
+import numpy as np
+import torch
+
+from pipeline.classify.augment import AugmentConfig, augment_crops, profile_augment
+from pipeline.classify.data import HandsData, cell_sets
+from pipeline.classify.modelfile import save_model
+from pipeline.classify.models import ModelConfig, build_model, config_from_dict, weight_count
+from pipeline.classify.records import code_hash
+from pipeline.classify.train import TrainConfig, fit, metrics, predict_proba
+from pipeline.errors import UserError
+from pipeline.profiles import profile_section
+
+#: the paper's best configurations (Table 1 row 1, Table 2 row 1)
+PAPER_BEST: Final[dict[str, dict[str, Any]]] = {
+    "cnn": {"family": "cnn", "kernels": [5, 5], "filters": 32, "dense": [120, 80],
+            "dropout": [0.5, 0.5]},
+    "lrcn": {"family": "lrcn", "kernels": [3, 3], "filters": 16, "units": 250,
+             "dropout": [0.5, 0.5], "n": 15},
+}
+
+
+def deploy_section(profile: str) -> dict[str, Any] | None:
+    """The profile's ``classifier.deploy`` section (None when the profile has none)."""
+    sec = profile_section(profile, "classifier")
+    return sec.get("deploy")
+
+
+def resolve(section: dict[str, Any], family: str,
+            selected: ModelConfig | None) -> tuple[ModelConfig, TrainConfig, str]:
+    """(configuration, training settings, where the configuration came from) of a family."""
+    fam = dict(section.get(family) or {})
+    choice = fam.get("config", "selected")
+    if choice == "selected":
+        if selected is None:
+            raise UserError(f"classifier.deploy.{family}: 'selected' but the grid selected "
+                            "no configuration")
+        cfg, source = selected, "grid selection"
+    elif choice == "paper":
+        cfg, source = config_from_dict(PAPER_BEST[family]), "paper's best"
+    elif isinstance(choice, dict):
+        cfg, source = config_from_dict({"family": family, **choice}), "profile"
+    else:
+        raise UserError(f"classifier.deploy.{family}.config = {choice!r}; expected "
+                        "'selected', 'paper' or a configuration object")
+    train = TrainConfig.from_dict({**dict(section.get("train") or {}),
+                                   **dict(fam.get("train") or {})})
+    return cfg, train, source
+
+
+def train_deployed(cfg: ModelConfig, train: TrainConfig, aug: AugmentConfig | None,
+                   data: HandsData, seed: int, protocol: str = "all", fold: int = 0,
+                   test_n: int = 15) -> tuple[torch.nn.Module, dict[str, Any]]:
+    """Train one deployed model (on everything, or one CV fold) -> (model, record)."""
+    torch.set_num_threads(1)
+    tr, te = cell_sets(data, protocol, fold, cfg.n, test_n)
+    torch.manual_seed(seed)
+    model = build_model(cfg)
+    hook = None
+    if aug is not None:
+        def hook(crops: np.ndarray, groups: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+            return augment_crops(crops, groups, aug, rng)
+    t0 = time.perf_counter()
+    hist = fit(model, tr, train, seed=seed, augment=hook)
+    rec: dict[str, Any] = {"config": cfg.to_dict(), "cid": cfg.cid, "weights": weight_count(cfg),
+                           "train": asdict(train), "augment": aug.to_dict() if aug else None,
+                           "protocol": protocol, "fold": fold, "n_train_windows": len(tr),
+                           "train_loss": hist["train_loss"],
+                           "seconds": round(time.perf_counter() - t0, 2)}
+    if len(te):
+        rec["metrics"] = metrics(predict_proba(model, te), te.labels)
+    return model, rec
+
+
+def _job(args: tuple) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    model, rec = train_deployed(*args)
+    return {k: v.detach().numpy().copy() for k, v in model.state_dict().items()}, rec
+
+
+def deploy_models(profile: str, data: HandsData, models: Path,
+                  selected: dict[str, ModelConfig | None], seed: int,
+                  jobs: int = 2) -> dict[str, Any]:
+    """Train and save the deployed model of every family in ``classifier.deploy``.
+
+    Returns {family: record} (also stored in each model's JSON under ``"deploy"``).
+    """
+    section = deploy_section(profile)
+    if not section:
+        return {}
+    aug = profile_augment(profile_section(profile, "classifier").get("augment")) \
+        if section.get("augment", True) else None
+    fams = [f for f in ("cnn", "lrcn") if f in section]
+    tasks = []
+    for f in fams:
+        cfg, train, source = resolve(section, f, selected.get(f))
+        tasks.append(((cfg, train, aug, data, seed), source))
+    if jobs > 1 and len(tasks) > 1:
+        with ProcessPoolExecutor(max_workers=min(jobs, len(tasks))) as pool:
+            results = list(pool.map(_job, [t for t, _ in tasks]))
+    else:
+        results = [_job(t) for t, _ in tasks]
+    out = {}
+    code = code_hash()
+    for f, (args, source), (state, rec) in zip(fams, tasks, results, strict=True):
+        model = build_model(args[0])
+        model.load_state_dict({k: torch.from_numpy(v) for k, v in state.items()})
+        rec["source"] = source
+        save_model(model, models / f, {"deploy": rec, "dataset_hash": data.hash,
+                                       "code_hash": code, "profile": profile,
+                                       "crop": data.crop})
+        out[f] = rec
+    return out
+
+
+def deploy_cli_step(profile: str, data: HandsData, models: Path, tables: Path,
+                    summary: dict[str, Any], seed: int) -> None:
+    """After the grid: train the deployed models, write ``<tables>/deployed_models.json``."""
+    from pipeline.atomic import write_json
+
+    selected = {f: config_from_dict({k: v for k, v in d.items() if k != "cid"})
+                for f, d in summary["selected"].items() if d}
+    recs = deploy_models(profile, data, models, selected, seed)
+    if recs:
+        write_json(tables / "deployed_models.json", {"profile": profile,
+                                                     "dataset_hash": data.hash, "models": recs})
+        for f, r in recs.items():
+            print(f"deployed {f}: {r['cid']} ({r['source']}), {r['train']['epochs']} epochs of "
+                  f"{r['n_train_windows']} windows, augmentation "
+                  f"{'on' if r['augment'] else 'off'}, {r['seconds']:.0f} s")

@@ -1,0 +1,306 @@
+"""The generalisation protocol: how the deployed classifiers read hands they were not trained on.
+
+Beyond the paper's two folds (profile section ``classifier.generalisation``):
+
+- **unseen people in teleoperation poses**: the simulated cohort's participants
+  (``pipeline.simulate.participant.sample_participants`` with the ``simulate`` seed, whose
+  bodies never appear in the hand dataset), each recording grab cycles in the task region
+  exactly as the simulation's hand bank does (:func:`pipeline.simulate.gripper.render_bank`);
+  per person: per-frame accuracy, gripper flips per second while the hand is held still
+  (after the teleop gripper's hysteresis and debounce), the gripper's reaction (frames from
+  the true closure crossing 0.5 to the command);
+- **cross-sensor**: the deployed models were trained on the dataset's sensor profile
+  (Kinect v2 time-of-flight by default); the same kind of people rendered through the other
+  sensor profiles of :data:`pipeline.synth.render.SENSORS` (structured light, active stereo);
+- **worst person**: the minimum of the per-person accuracy;
+- **calibration of P(closed)**: reliability diagram (observed closed frequency per bin of
+  P(closed)) and the expected calibration error ``ECE = sum_b |B_b|/N |freq_b - conf_b|``;
+- **real open palms** (``../shared/data/real/lada-sr305-open-palms``, when present): the
+  fraction read as open (:mod:`pipeline.classify.realpalms`).
+
+The hand-fraction baseline is scored on the same frames (threshold fitted on the training
+crops). Outputs: ``<tables>/generalisation.json`` and ``.csv`` (one row per model).
+"""
+
+from __future__ import annotations
+
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+from typing import Any, Final
+
+import numpy as np
+import pandas as pd
+
+from pipeline.errors import UserError
+
+FPS: Final[float] = 30.0
+CSV_COLUMNS: Final[tuple[str, ...]] = (
+    "model", "unseen_people_task_pose_acc_mean", "unseen_people_task_pose_acc_min",
+    "worst_person", "hold_flips_per_s_max", "gripper_reaction_frames_median",
+    "cross_sensor_acc", "ece", "real_open_palms_open_fraction")
+
+
+@dataclass(frozen=True)
+class GeneralisationConfig:
+    """Sizes of the protocol (profile ``classifier.generalisation``)."""
+
+    people: int = 8  # unseen people (the first of the simulated cohort)
+    frames: int = 450  # frames of grab cycles per person
+    sensor_people: int = 4  # people rendered through each other sensor profile
+    sensor_frames: int = 300
+    train_sensor: str = "kinect_v2"  # the sensor profile of the training dataset
+    sensors: tuple[str, ...] = ("kinect_v1", "xtion", "stereo")  # cross-sensor test profiles
+    bins: int = 10  # reliability-diagram bins
+    jobs: int = 2
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> GeneralisationConfig:
+        known = {f.name for f in fields(cls)}
+        unknown = set(d) - known
+        if unknown:
+            raise UserError(f"classifier.generalisation: unknown keys {sorted(unknown)}")
+        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
+
+
+# ----------------------------------------------------------------------------- metrics
+
+def reliability(p: np.ndarray, y: np.ndarray, bins: int = 10) -> dict[str, Any]:
+    """Reliability diagram and ECE of P(closed) ``p`` (N,) against 0/1 truth ``y`` (N,)."""
+    p, y = np.asarray(p, float), np.asarray(y, float)
+    edges = np.linspace(0.0, 1.0, bins + 1)
+    idx = np.clip(np.digitize(p, edges[1:-1]), 0, bins - 1)
+    count = np.bincount(idx, minlength=bins)
+    conf = np.bincount(idx, weights=p, minlength=bins)
+    freq = np.bincount(idx, weights=y, minlength=bins)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        conf, freq = conf / count, freq / count
+    gap = np.where(count > 0, np.abs(freq - conf), 0.0)
+    ece = float((count * gap).sum() / max(count.sum(), 1))
+    return {"ece": ece, "edges": edges.tolist(), "count": count.tolist(),
+            "confidence": [None if c == 0 else float(v) for c, v in zip(count, conf, strict=True)],
+            "frequency": [None if c == 0 else float(v) for c, v in zip(count, freq, strict=True)]}
+
+
+def gripper_command(p: np.ndarray, gripper: Any) -> np.ndarray:
+    """Commanded state (T,) bool of the teleop gripper state machine fed P(closed) (T,)."""
+    from pipeline.teleop.filters import GripperDebouncer
+
+    g = GripperDebouncer(gripper)
+    return np.array([g.hold() if not np.isfinite(x) else g.update(float(x)) for x in p])
+
+
+def gripper_metrics(closure: np.ndarray, phase: np.ndarray, cmd: np.ndarray) -> dict[str, Any]:
+    """Flips while holding (per s) and reaction frames of a command stream (T,) bool.
+
+    A hold is a maximal run of the OPEN or CLOSED phase; a flip there is any command change
+    after the command first agreed with the held state in that run (the late arrival of the
+    transition's own command is counted as reaction, not as a flip). Reaction: frames from
+    the true closure crossing 0.5 in a CLOSING/OPENING run to the first frame whose command
+    shows the new state (none within the next hold: counted as that hold's length).
+    """
+    from pipeline.simulate.gripper import CLOSED, CLOSING, OPEN, OPENING
+
+    flips, hold_frames, reactions = 0, 0, []
+    runs = _runs(phase)
+    for k, (ph, a, b) in enumerate(runs):
+        if ph in (OPEN, CLOSED):
+            want = ph == CLOSED
+            seg = cmd[a:b]
+            hold_frames += b - a
+            agree = np.flatnonzero(seg == want)
+            if len(agree):
+                flips += int(np.abs(np.diff(seg[agree[0]:].astype(np.int8))).sum())
+        elif ph in (CLOSING, OPENING):
+            want = ph == CLOSING
+            cross = a + int(np.argmax((closure[a:b] > 0.5) == want))
+            end = runs[k + 1][2] if k + 1 < len(runs) else len(cmd)
+            after = np.flatnonzero(cmd[cross:end] == want)
+            reactions.append(int(after[0]) if len(after) else end - cross)
+    return {"hold_flips": flips, "hold_frames": hold_frames, "reactions": reactions}
+
+
+def _runs(phase: np.ndarray) -> list[tuple[int, int, int]]:
+    change = np.flatnonzero(np.diff(phase)) + 1
+    starts = np.r_[0, change]
+    ends = np.r_[change, len(phase)]
+    return [(int(phase[a]), int(a), int(b)) for a, b in zip(starts, ends, strict=True)]
+
+
+def score_banks(banks: list[Any], probs: list[np.ndarray], pids: list[str], gripper: Any,
+                threshold: float = 0.5) -> dict[str, Any]:
+    """Per-person accuracy, flips and reaction of P(closed) ``probs`` on rendered banks."""
+    people, all_p, all_y, reactions = [], [], [], []
+    for bank, p, pid in zip(banks, probs, pids, strict=True):
+        ok = np.isfinite(p)
+        truth = bank.closure > 0.5
+        acc = 100.0 * float(((p[ok] >= threshold) == truth[ok]).mean()) if ok.any() else np.nan
+        cmd = gripper_command(p, gripper)
+        g = gripper_metrics(bank.closure, bank.phase, cmd)
+        people.append({"person": pid, "accuracy": acc, "valid_fraction": float(ok.mean()),
+                       "hold_flips_per_s": g["hold_flips"] / max(g["hold_frames"] / FPS, 1e-9),
+                       "reaction_frames_median": float(np.median(g["reactions"]))
+                       if g["reactions"] else np.nan})
+        all_p.append(p[ok])
+        all_y.append(truth[ok])
+        reactions += g["reactions"]
+    accs = np.array([x["accuracy"] for x in people])
+    worst = int(np.nanargmin(accs))
+    return {"people": people, "acc_mean": float(np.nanmean(accs)),
+            "acc_min": float(accs[worst]), "worst_person": people[worst]["person"],
+            "hold_flips_per_s_max": float(max(x["hold_flips_per_s"] for x in people)),
+            "reaction_frames_median": float(np.median(reactions)) if reactions else np.nan,
+            "p": np.concatenate(all_p), "y": np.concatenate(all_y)}
+
+
+# ----------------------------------------------------------------------------- rendering
+
+def _render(args: tuple) -> Any:
+    from pipeline.simulate.gripper import render_bank
+    from pipeline.synth.render import SENSORS
+
+    sp, frames, seed, crop, sensor = args
+    return render_bank(sp, frames, seed, crop, SENSORS[sensor])
+
+
+def render_sets(cfg: GeneralisationConfig, sim_seed: int, crop: Any) -> dict[str, Any]:
+    """{sensor: (participant ids, banks)} of the unseen people (train sensor) and the others."""
+    from pipeline.simulate.participant import sample_participants
+
+    people = sample_participants(max(cfg.people, cfg.sensor_people), sim_seed)
+    tasks, keys = [], []
+    for sp in people[:cfg.people]:
+        tasks.append((sp, cfg.frames, sim_seed, crop, cfg.train_sensor))
+        keys.append((cfg.train_sensor, sp.pid))
+    for s in cfg.sensors:
+        for sp in people[:cfg.sensor_people]:
+            tasks.append((sp, cfg.sensor_frames, sim_seed + 1, crop, s))
+            keys.append((s, sp.pid))
+    if cfg.jobs > 1:
+        with ProcessPoolExecutor(max_workers=cfg.jobs) as pool:
+            banks = list(pool.map(_render, tasks))
+    else:
+        banks = [_render(t) for t in tasks]
+    out: dict[str, Any] = {}
+    for (s, pid), b in zip(keys, banks, strict=True):
+        out.setdefault(s, ([], []))
+        out[s][0].append(pid)
+        out[s][1].append(b)
+    return out
+
+
+# ----------------------------------------------------------------------------- protocol
+
+def evaluate_model(model: Any, sets: dict[str, Any], cfg: GeneralisationConfig,
+                   gripper: Any, threshold: float = 0.5) -> dict[str, Any]:
+    """Every figure of the protocol for one classifier (a CNN or LRCN)."""
+    from pipeline.simulate.gripper import classify_bank
+
+    pids, banks = sets[cfg.train_sensor]
+    unseen = score_banks(banks, [classify_bank(b, model) for b in banks], pids, gripper,
+                         threshold)
+    rel = reliability(unseen.pop("p"), unseen.pop("y"), cfg.bins)
+    cross = {}
+    for s in cfg.sensors:
+        sp, sb = sets[s]
+        r = score_banks(sb, [classify_bank(b, model) for b in sb], sp, gripper, threshold)
+        cross[s] = {"acc_mean": r["acc_mean"], "acc_min": r["acc_min"]}
+    return {"unseen": unseen, "reliability": rel, "cross_sensor": cross,
+            "cross_sensor_acc": float(np.mean([c["acc_mean"] for c in cross.values()]))
+            if cross else np.nan}
+
+
+def baseline_scores_unseen(data: Any, sets: dict[str, Any], cfg: GeneralisationConfig
+                           ) -> dict[str, Any]:
+    """The hand-fraction threshold (fitted on every valid labelled training crop)."""
+    from pipeline.classify.baseline import FractionThreshold
+
+    idx = data.index
+    ok = idx["valid"].to_numpy() & (idx["label"].to_numpy() >= 0)
+    th = FractionThreshold().fit(idx["hand_fraction"].to_numpy()[ok], idx["label"].to_numpy()[ok])
+
+    def acc(bank: Any) -> float:
+        frac = bank.crops.reshape(len(bank.crops), -1).mean(1)
+        v = bank.valid
+        return 100.0 * float((th.predict(frac[v]) == (bank.closure[v] > 0.5)).mean())
+
+    pids, banks = sets[cfg.train_sensor]
+    accs = [acc(b) for b in banks]
+    cross = [float(np.mean([acc(b) for b in sets[s][1]])) for s in cfg.sensors]
+    return {"unseen_people_task_pose_acc_mean": float(np.mean(accs)),
+            "unseen_people_task_pose_acc_min": float(np.min(accs)),
+            "worst_person": pids[int(np.argmin(accs))],
+            "cross_sensor_acc": float(np.mean(cross)) if cross else np.nan}
+
+
+def summary_row(name: str, ev: dict[str, Any], real: dict[str, Any] | None) -> dict[str, Any]:
+    u = ev["unseen"]
+    return {"model": name, "unseen_people_task_pose_acc_mean": u["acc_mean"],
+            "unseen_people_task_pose_acc_min": u["acc_min"], "worst_person": u["worst_person"],
+            "hold_flips_per_s_max": u["hold_flips_per_s_max"],
+            "gripper_reaction_frames_median": u["reaction_frames_median"],
+            "cross_sensor_acc": ev["cross_sensor_acc"], "ece": ev["reliability"]["ece"],
+            "real_open_palms_open_fraction": None if real is None else real["open_fraction"]}
+
+
+def run_generalisation(profile: str, data: Any, models: Path, tables: Path,
+                       figures: Path | None = None) -> dict[str, Any] | None:
+    """Evaluate the saved models of ``models`` and write ``generalisation.{json,csv}``."""
+    from pipeline.atomic import atomic_path, write_json
+    from pipeline.classify.modelfile import load_model, read_meta
+    from pipeline.classify.realpalms import read_real_palms, score_real_palms
+    from pipeline.profiles import profile_section
+    from pipeline.teleop.config import load_config as teleop_config
+
+    sec = profile_section(profile, "classifier").get("generalisation")
+    if sec is None:
+        return None
+    cfg = GeneralisationConfig.from_dict(sec)
+    tcfg = teleop_config(profile)
+    sim_seed = int(profile_section(profile, "simulate").get("seed", 0))
+    sets = render_sets(cfg, sim_seed, tcfg.crop)
+    palms = read_real_palms()
+    result: dict[str, Any] = {"profile": profile, "dataset_hash": data.hash,
+                              "config": asdict(cfg), "simulate_seed": sim_seed,
+                              "gripper": tcfg.gripper.to_dict(), "models": {}}
+    rows = []
+    for fam in ("cnn", "lrcn"):
+        path = models / f"{fam}.safetensors"
+        if not path.is_file():
+            continue
+        model = load_model(path)
+        ev = evaluate_model(model, sets, cfg, tcfg.gripper)
+        real = score_real_palms(model, palms, tcfg.crop) if palms is not None else None
+        meta = read_meta(path)
+        result["models"][fam] = {**ev, "real_palms": real, "cid": model.config.cid,
+                                 "deployed": "deploy" in meta}
+        rows.append(summary_row(fam, ev, real))
+    base = baseline_scores_unseen(data, sets, cfg)
+    result["baseline"] = base
+    rows.append({"model": "baseline", **base})
+    df = pd.DataFrame(rows, columns=list(CSV_COLUMNS))
+    tables.mkdir(parents=True, exist_ok=True)
+    write_json(tables / "generalisation.json", _jsonable(result))
+    with atomic_path(tables / "generalisation.csv", suffix=".csv") as tmp:
+        df.to_csv(tmp, index=False, float_format="%.6g")
+    if figures is not None:
+        from pipeline.classify.genfigures import reliability_figure, real_palms_figure
+
+        reliability_figure(result, figures / "classifier_reliability.png")
+        if palms is not None:
+            real_palms_figure(result, palms, tcfg.crop, figures / "real_open_palms.png")
+    return result
+
+
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {k: _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, (np.floating, float)):
+        return None if not np.isfinite(x) else float(x)
+    if isinstance(x, np.integer):
+        return int(x)
+    if isinstance(x, np.ndarray):
+        return _jsonable(x.tolist())
+    return x

@@ -1,0 +1,150 @@
+"""Domain randomisation of the synthetic hands: the factors drawn per person and episode.
+
+Each factor imitates a way real users and sensors differ from the paper's seven people
+(coverage table in docs/synthetic-data.md). They are drawn from the profile section
+``synth.domain`` with a generator seeded by (person seed, episode, 0xD0), so a person's
+episodes differ from each other and the dataset stays deterministic for its seed. Nothing is
+drawn from a label: labels stay "true closure > 0.5", where the true closure of a hand with
+partial curls is the mean closure of its four fingers as rendered.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields, replace
+from importlib import resources
+from pathlib import Path
+from typing import Any, Final
+
+import numpy as np
+
+from pipeline.errors import UserError
+from pipeline.synth.body import HandShape
+from pipeline.synth.people import Person
+
+AUTHOR_KEYPOSES: Final[Path] = Path(str(resources.files("pipeline.mapping") / "data"
+                                        / "author_person.csv"))
+
+
+@dataclass(frozen=True)
+class DomainConfig:
+    """Ranges of the randomised factors (profile ``synth.domain``; ``enabled`` false = off)."""
+
+    enabled: bool = True
+    distance_m: tuple[float, float] = (0.8, 3.5)  # camera -> body, per episode, uniform
+    teleop_pose_p: float = 0.5  # share of grab/release points in the teleoperation region
+    spin_deg: float = 90.0  # in-plane hand rotation, episode base uniform +- this
+    spin_wobble_deg: float = 12.0  # OU wobble of the rotation within an episode (std)
+    palm: tuple[float, float, float] = (0.55, 0.25, 0.2)  # P(towards, sideways, away)
+    flexion_deg: tuple[float, float] = (-35.0, 45.0)  # wrist flexion, episode base, uniform
+    spread: tuple[float, float] = (0.0, 1.8)  # finger abduction factor (together .. spread)
+    curl_max: float = 0.4  # partial curl of each finger when open, uniform 0 .. this
+    curl_p: float = 0.5  # chance that an episode's open hand has partial curls
+    thumb_deg: tuple[float, float] = (10.0, 75.0)  # open thumb angle (tucked .. out)
+    hand_scale: tuple[float, float] = (0.85, 1.18)  # hand length & width factor
+    finger_scale: tuple[float, float] = (0.88, 1.12)  # finger length factor
+    forearm_scale: tuple[float, float] = (0.85, 1.7)  # forearm radius (bare arm .. sleeves)
+    object_p: float = 0.35  # chance that a grab closes around an object
+    object_radius_m: tuple[float, float] = (0.015, 0.035)  # held cylinder radius
+    grip_closure: tuple[float, float] = (0.62, 0.9)  # closure of a hand around an object
+    open_closure: tuple[float, float] = (0.0, 0.3)  # residual closure of an open hand
+    sensors: dict[str, float] | None = None  # sensor profile -> weight (None: kinect_v2)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any] | None) -> DomainConfig:
+        if d is None:
+            return cls(enabled=False)
+        known = {f.name for f in fields(cls)}
+        unknown = set(d) - known
+        if unknown:
+            raise UserError(f"synth.domain: unknown keys {sorted(unknown)}; expected some of "
+                            f"{sorted(known)}")
+        conv = {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
+        cfg = cls(**conv)
+        from pipeline.synth.render import SENSORS
+
+        bad = [s for s in (cfg.sensors or {}) if s not in SENSORS]
+        if bad:
+            raise UserError(f"synth.domain.sensors: unknown sensor profile(s) {bad}; expected "
+                            f"some of {sorted(SENSORS)}")
+        return cfg
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class EpisodeDomain:
+    """The factors of one episode (recorded in the episode's metadata)."""
+
+    person: Person  # the person with this episode's distance and hand size
+    shape: HandShape  # base hand shape (spin is the episode's base rotation)
+    roll: float  # base wrist roll, rad (0 palm towards the camera, pi/2 sideways, pi away)
+    pitch: float  # base wrist flexion, rad
+    spin_wobble: float  # std of the in-plane rotation's OU wobble, rad
+    teleop_pose_p: float
+    object_p: float
+    object_radius_m: float
+    grip_closure: tuple[float, float]
+    open_closure: float
+    sensor: str
+
+    def meta(self) -> dict[str, str]:
+        s = self.shape
+        return {"sensor": self.sensor, "spin_deg": f"{np.rad2deg(s.spin):.1f}",
+                "roll_deg": f"{np.rad2deg(self.roll):.1f}",
+                "flexion_deg": f"{np.rad2deg(self.pitch):.1f}", "spread": f"{s.spread:.2f}",
+                "curl": ",".join(f"{c:.2f}" for c in s.curl), "thumb_deg": f"{s.thumb_deg:.0f}",
+                "hand_length_m": f"{self.person.hand_length_m:.4f}",
+                "forearm_scale": f"{s.forearm_scale:.2f}",
+                "object_radius_m": f"{self.object_radius_m:.3f}",
+                "open_closure": f"{self.open_closure:.2f}"}
+
+
+def draw_domain(person: Person, episode_index: int, cfg: DomainConfig) -> EpisodeDomain:
+    """The randomised factors of one episode of ``person``; deterministic."""
+    rng = np.random.default_rng(np.random.SeedSequence([person.seed, episode_index, 0xD0]))
+    if not cfg.enabled:  # the original generator's hand: upright, palm towards the camera
+        return EpisodeDomain(person, HandShape(), np.deg2rad(rng.normal(0, 8)),
+                             np.deg2rad(rng.normal(5, 6)), 0.0, 0.0, 0.0, 0.0, (1.0, 1.0),
+                             0.0, "kinect_v2")
+    u = lambda r: float(rng.uniform(*r))  # noqa: E731
+    hs, fs = u(cfg.hand_scale), u(cfg.finger_scale)
+    p = replace(person, distance_m=u(cfg.distance_m), hand_length_m=person.hand_length_m * hs,
+                hand_width_m=person.hand_width_m * hs * float(rng.uniform(0.94, 1.06)))
+    curl = tuple(float(x) for x in rng.uniform(0, cfg.curl_max, 4)) \
+        if rng.random() < cfg.curl_p else (0.0, 0.0, 0.0, 0.0)
+    shape = HandShape(spin=np.deg2rad(rng.uniform(-cfg.spin_deg, cfg.spin_deg)), curl=curl,
+                      spread=u(cfg.spread), finger_scale=fs, thumb_deg=u(cfg.thumb_deg),
+                      forearm_scale=u(cfg.forearm_scale))
+    facing = rng.choice(3, p=np.asarray(cfg.palm) / np.sum(cfg.palm))
+    roll = [0.0, np.pi / 2 * rng.choice([-1.0, 1.0]), np.pi][facing] + np.deg2rad(rng.normal(0, 10))
+    sensors = cfg.sensors or {"kinect_v2": 1.0}
+    names = sorted(sensors)
+    w = np.array([sensors[n] for n in names], dtype=float)
+    sensor = names[int(rng.choice(len(names), p=w / w.sum()))]
+    return EpisodeDomain(p, shape, float(roll), np.deg2rad(u(cfg.flexion_deg)),
+                         np.deg2rad(cfg.spin_wobble_deg), cfg.teleop_pose_p, cfg.object_p,
+                         u(cfg.object_radius_m), cfg.grip_closure, u(cfg.open_closure), sensor)
+
+
+def teleop_points(person: Person) -> np.ndarray:
+    """(16 + 8, 3) hand targets of teleoperation (raw torso frame, w.r.t. the right shoulder).
+
+    The 16 calibration keyposes of the author scaled to the person's comfortable reach (as
+    ``pipeline.mapping.calibsynth`` performs them, un-mirrored) and the corners of the
+    region the simulated tasks' paths cover (``pipeline.simulate.gripper``'s bank region).
+    """
+    xyz = np.loadtxt(AUTHOR_KEYPOSES, delimiter=",", skiprows=1)
+    scale = person.comfortable_reach_m / float(np.linalg.norm(xyz, axis=1).max())
+    keys = xyz * scale * np.array([-1.0, 1.0, 1.0])  # the user mirrors the avatar
+    c = person.comfortable_reach_m
+    box = np.array([[x, y, z] for x in (-0.45, 0.3) for y in (-0.5, -0.05) for z in (0.45, 0.85)])
+    return np.vstack([keys, box * c])
+
+
+def teleop_point(person: Person, rng: np.random.Generator) -> np.ndarray:
+    """A hand target between two random teleoperation points (plus 3 cm noise)."""
+    pts = teleop_points(person)
+    i, j = rng.choice(len(pts), 2, replace=False)
+    w = rng.uniform(0.0, 1.0)
+    return pts[i] + w * (pts[j] - pts[i]) + rng.normal(0, 0.03, 3)
