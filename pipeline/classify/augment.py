@@ -1,4 +1,4 @@
-"""Training augmentation of binary hand crops, one transform per window (profile ``classifier.augment``).
+"""Training augmentation of binary hand crops, one transform per window (``classifier.augment``).
 
 What it imitates, per factor:
 

@@ -92,8 +92,10 @@ def run(args: argparse.Namespace) -> int:
         parts = [f"{f} {entry[f]['accuracy']:.2f}%" for f in families if entry.get(f)]
         parts.append(f"baseline {entry['baseline']['accuracy']:.2f}%")
         print(f"{p}: " + ", ".join(parts))
-    if not args.paper_exact and set(families) == set(prof.grids):
-        from pipeline.classify.deploy import deploy_cli_step
-        deploy_cli_step(args.profile, data, args.models, args.tables, summary, prof.seed)
+    if set(families) == set(prof.grids):
+        from pipeline.classify.deploy import deploy_cli_step, generalisation_cli_step
+        if not args.paper_exact:
+            deploy_cli_step(args.profile, data, args.models, args.tables, summary, prof.seed)
+        generalisation_cli_step(args.profile, data, args.models, args.tables)
     print(f"tables in {args.tables}, models in {args.models}")
     return 0

@@ -1,4 +1,4 @@
-"""The deployed hand-state models: a real training budget for the models teleop and the simulation use.
+"""The deployed hand-state models: a real training budget for the models that teleop uses.
 
 The grid search may be quick (few epochs on a subset of windows: it only ranks
 configurations). The models saved to ``dataset/derived/models/{cnn,lrcn}.*`` are the ones the
@@ -149,3 +149,20 @@ def deploy_cli_step(profile: str, data: HandsData, models: Path, tables: Path,
             print(f"deployed {f}: {r['cid']} ({r['source']}), {r['train']['epochs']} epochs of "
                   f"{r['n_train_windows']} windows, augmentation "
                   f"{'on' if r['augment'] else 'off'}, {r['seconds']:.0f} s")
+
+
+def generalisation_cli_step(profile: str, data: HandsData, models: Path, tables: Path) -> None:
+    """After the models: the generalisation protocol (profile ``classifier.generalisation``)."""
+    from pipeline.classify.generalise import run_generalisation
+
+    res = run_generalisation(profile, data, models, tables, tables.parent / "figures")
+    if res is None:
+        return
+    for f, ev in res["models"].items():
+        u = ev["unseen"]
+        real = ev.get("real_palms")
+        print(f"generalisation {f}: unseen people {u['acc_mean']:.1f}% (worst "
+              f"{u['worst_person']} {u['acc_min']:.1f}%), cross-sensor "
+              f"{ev['cross_sensor_acc']:.1f}%, ECE {ev['reliability']['ece']:.3f}"
+              + (f", real open palms {real['read_open']}/{real['hand_frames']} open"
+                 if real else ""))

@@ -284,7 +284,7 @@ def run_generalisation(profile: str, data: Any, models: Path, tables: Path,
     with atomic_path(tables / "generalisation.csv", suffix=".csv") as tmp:
         df.to_csv(tmp, index=False, float_format="%.6g")
     if figures is not None:
-        from pipeline.classify.genfigures import reliability_figure, real_palms_figure
+        from pipeline.classify.genfigures import real_palms_figure, reliability_figure
 
         reliability_figure(result, figures / "classifier_reliability.png")
         if palms is not None:

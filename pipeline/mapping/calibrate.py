@@ -143,6 +143,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--smoothing", type=float, default=None, help="TPS lambda (default: profile)")
     p.add_argument("--rrd-dir", type=Path, default=None,
                    help="also write a rerun log calibration_<participant>.rrd here")
+    p.add_argument("--classifier", type=Path, action="append", default=None, metavar="MODEL",
+                   help="hand-state model(s) to calibrate to each user's hand prompts "
+                        "(repeatable; default: dataset/derived/models/{lrcn,cnn} if present)")
     p.add_argument("--exit-zero", action="store_true",
                    help="exit 0 even when a participant has no accepted calibration")
 
@@ -175,8 +178,14 @@ def run(args: argparse.Namespace) -> int:
     else:
         if not args.sessions:
             raise UserError("no calibration sessions given (or use --keyposes CSV)")
+        from pipeline.classify.adapt import is_hand_prompts
+
         by_pid: dict[str, list[CalibrationSession]] = defaultdict(list)
-        for path in _session_paths(args.sessions):
+        paths = _session_paths(args.sessions)
+        hand_paths = [p for p in paths if is_hand_prompts(p)]  # open/closed hand prompts
+        for path in paths:
+            if path in hand_paths:
+                continue
             s = read_session(path, cfg)
             by_pid[s.participant].append(s)
         maps, records = {}, {}
@@ -192,6 +201,11 @@ def run(args: argparse.Namespace) -> int:
             from pipeline.viz.calibration import log_calibration
             log_calibration(pm, args.rrd_dir / f"calibration_{pid}.rrd")
     _update_index(args.maps, maps)
+    if args.keyposes is None:
+        from pipeline.classify.adapt import hand_calibration_step
+
+        hand_calibration_step(hand_paths, args.maps, sorted(maps), args.classifier,
+                              args.profile)
     unfit = sorted(set(records) - set(maps))
     rejected = sorted(pid for pid, pm in maps.items() if not pm.qa_accepted)
     n_att = sum(len(r) for r in records.values())

@@ -176,6 +176,156 @@ def generate_session(person: Any, attempt: dict[str, Any],
     return Episode(meta, stamps, joints, keyposes=prompt.astype(np.int8)), X
 
 
+# ----------------------------------------------------------------------------- hand prompts
+
+#: keyposes at which the user is prompted to hold the hand open, then closed (spread over
+#: the workspace: low right, centre, high left of the author's list)
+HAND_PROMPT_KEYPOSES: Final[tuple[int, ...]] = (0, 7, 13)
+HAND_PROMPT_S: Final[float] = 2.0  # seconds of each open and closed prompt
+HAND_MOVE_S: Final[float] = 1.0  # seconds between prompts (moving to the next keypose)
+HAND_EPISODE: Final[str] = "hand"  # episode id of the hand-prompt recording
+
+
+def hand_prompt_plan(person: Any, X: np.ndarray, mirror: bool, rng: np.random.Generator,
+                     fps: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Hand targets (T, 3), true closure (T,) and prompt (T,) int8 of the hand prompts.
+
+    At each of :data:`HAND_PROMPT_KEYPOSES`: move there (no prompt, -1), hold open while
+    prompted open (0), then close after a reaction time when prompted closed (1) and hold;
+    the hand opens again on the way to the next keypose. X: intended keyposes (16, 3).
+    """
+    phys = mirror_h(X) if mirror else X
+    n_prompt = int(round(HAND_PROMPT_S * fps))
+    n_move = int(round(HAND_MOVE_S * fps))
+    hand, closure, prompt = [], [], []
+    prev = np.array([0.03, -0.85 * person.arm_m, 0.06])
+    c = 0.0
+    for k in HAND_PROMPT_KEYPOSES:
+        s = _min_jerk(np.arange(1, n_move + 1) / n_move)[:, None]
+        opening = np.clip(c * (1.0 - np.arange(1, n_move + 1) / max(person.closing_frames, 2)),
+                          0.0, 1.0)
+        hand.append(prev + s * (phys[k] - prev))
+        closure.append(opening)
+        prompt.append(np.full(n_move, -1))
+        hand.append(np.repeat(phys[k][None], 2 * n_prompt, 0))
+        react = int(round(rng.uniform(0.25, 0.5) * fps))
+        frames = max(3, int(round(person.closing_frames * rng.uniform(0.7, 1.35))))
+        ramp = np.arange(1, 2 * n_prompt + 1) - (n_prompt + react)
+        x = np.clip(ramp / frames, 0.0, 1.0)
+        closure.append(3 * x * x - 2 * x ** 3)
+        prompt.append(np.r_[np.zeros(n_prompt), np.ones(n_prompt)])
+        prev, c = phys[k], 1.0
+    return np.vstack(hand), np.concatenate(closure), np.concatenate(prompt).astype(np.int8)
+
+
+def _hand_prompt_poses(person: Any, rng: np.random.Generator, hand: np.ndarray,
+                       closure: np.ndarray) -> list[Any]:
+    from pipeline.synth.body import BodyPose
+
+    T = len(hand)
+    tremor = _ou(rng, (T, 3), 0.003, 8.0)
+    roll = np.deg2rad(rng.normal(0, 8)) + _ou(rng, (T, 1), np.deg2rad(10), 25.0)[:, 0]
+    pitch = np.deg2rad(rng.normal(5, 6)) + _ou(rng, (T, 1), np.deg2rad(6), 25.0)[:, 0]
+    return [BodyPose(hand_rs=hand[t] + tremor[t], closure=float(closure[t]),
+                     wrist_roll=float(roll[t]), wrist_pitch=float(pitch[t]), lean=0.05)
+            for t in range(T)]
+
+
+def generate_hand_prompts(person: Any, cfg: MappingConfig) -> Episode:
+    """The hand-prompt recording of ``person``: a kind ``hands`` episode (depth + joints)
+    whose ``/hand_state/label`` is the prompted state (absent between prompts)."""
+    from pipeline.kinect import FPS, KINECT_V2
+    from pipeline.synth.body import pose_body
+    from pipeline.synth.episodes import _room
+    from pipeline.synth.render import (
+        SensorModel,
+        render_background,
+        sensor_depth_mm,
+        splat_capsules,
+    )
+
+    rng = np.random.default_rng(np.random.SeedSequence([person.seed, 0xCA1B, 0x4A4D]))
+    X = person_keyposes(person, rng, cfg.synth)
+    hand, closure, prompt = hand_prompt_plan(person, X, cfg.mirror, rng, FPS)
+    poses = _hand_prompt_poses(person, rng, hand, closure)
+    planes, boxes = _room(person, rng)
+    bg_depth, bg_cos = render_background(KINECT_V2, planes, boxes)
+    T = len(poses)
+    depth_mm = np.empty((T, KINECT_V2.height, KINECT_V2.width), dtype=np.uint16)
+    joints = np.empty((T, N_JOINTS, 3))
+    part = np.empty(bg_depth.shape, dtype=np.int8)
+    jit = _ou(rng, (T, 3), person.jitter_m, 3.0)
+    for t, pose in enumerate(poses):
+        geom = pose_body(person, pose)
+        depth, cos = bg_depth.copy(), bg_cos.copy()
+        part.fill(-1)
+        splat_capsules(depth, cos, part, geom, KINECT_V2)
+        depth_mm[t] = sensor_depth_mm(depth, cos, rng, SensorModel())
+        joints[t] = geom.joints
+        joints[t, JOINT["HandRight"]] += jit[t]
+    stamps = (np.arange(T) * (1e9 / FPS)).astype(np.int64) + 2_000_000_000
+    meta = EpisodeMeta(participant=person.pid, episode=HAND_EPISODE, fps=FPS, kind="hands",
+                       generator=GENERATOR, seed=int(person.seed),
+                       extra={"prompts": "hand", "hand_prompt_keyposes":
+                              ",".join(map(str, HAND_PROMPT_KEYPOSES))})
+    ep = Episode(meta, stamps, joints, depth_mm=depth_mm, labels=prompt)
+    return ep
+
+
+def hand_prompt_crops(participant: Any, cfg: MappingConfig, crop_cfg: Any = None
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Crops (T, 50, 50), valid (T,), prompt (T,) of a simulated participant's hand prompts,
+    rendered only in a window around the hand (as the simulation's hand bank)."""
+    from pipeline.hands import CropConfig, crop_hand
+    from pipeline.kinect import FPS, KINECT_V2
+    from pipeline.simulate.gripper import _window_intrinsics
+    from pipeline.synth.body import camera_from_room, pose_body
+    from pipeline.synth.render import (
+        SensorModel,
+        render_background,
+        sensor_depth_mm,
+        splat_capsules,
+    )
+
+    person = participant.person
+    rng = np.random.default_rng(np.random.SeedSequence([person.seed, 0xCA1B, 0x4A4D]))
+    X = person_keyposes(person, rng, cfg.synth)
+    hand, closure, prompt = hand_prompt_plan(person, X, cfg.mirror, rng, FPS)
+    poses = _hand_prompt_poses(person, rng, hand, closure)
+    R, c0 = camera_from_room(person)
+    wall = person.distance_m + rng.uniform(0.9, 2.0)
+    planes = []
+    for normal, point in (((0.0, 0.0, 1.0), (0.0, 0.0, wall)), ((0.0, 1.0, 0.0), (0, 0, 0))):
+        nv = R @ np.array(normal)
+        planes.append((nv, float(nv @ (R @ (np.array(point, dtype=float) - c0)))))
+    ccfg = crop_cfg if crop_cfg is not None else CropConfig()
+    T = len(poses)
+    crops = np.zeros((T, ccfg.size, ccfg.size), dtype=np.uint8)
+    valid = np.zeros(T, dtype=bool)
+    jit = _ou(rng, (T, 3), person.jitter_m, 3.0)
+    hj = JOINT["HandRight"]
+    for t, pose in enumerate(poses):
+        geom = pose_body(person, pose)
+        joints = geom.joints.copy()
+        joints[hj] += jit[t]
+        uv = KINECT_V2.project(joints[hj])
+        intr = _window_intrinsics(KINECT_V2, float(uv[0]), float(uv[1]))
+        depth, cos = render_background(intr, planes, [])
+        part = np.full(depth.shape, -1, dtype=np.int8)
+        splat_capsules(depth, cos, part, geom, intr)
+        crop = crop_hand(sensor_depth_mm(depth, cos, rng, SensorModel()), joints, intr, ccfg)
+        crops[t], valid[t] = crop.image, crop.valid
+    return crops, valid, prompt
+
+
+def _write_hand(person: Any, cfg: MappingConfig, out: Path) -> dict[str, Any]:
+    ep = generate_hand_prompts(person, cfg)
+    path = write_episode(out / f"{ep.meta.key}.mcap", ep)
+    return {"file": path.name, "participant": person.pid, "episode": HAND_EPISODE,
+            "kind": "hands", "frames": len(ep),
+            "sha256": hashlib.sha256(path.read_bytes()).hexdigest()}
+
+
 def _write_one(person: Any, attempt: dict[str, Any], cfg: MappingConfig,
                out: Path) -> dict[str, Any]:
     ep, X = generate_session(person, attempt, cfg)
@@ -186,8 +336,11 @@ def _write_one(person: Any, attempt: dict[str, Any], cfg: MappingConfig,
 
 
 def synthesize(out: Path, cfg: MappingConfig, n_people: int, seed: int,
-               jobs: int = 1) -> dict[str, Any]:
-    """Write every planned session into ``out``; returns (and writes) the manifest."""
+               jobs: int = 1, hand_prompts: bool = True) -> dict[str, Any]:
+    """Write every planned session into ``out``; returns (and writes) the manifest.
+
+    hand_prompts: also write each participant's hand-prompt recording ``<pid>_hand.mcap``.
+    """
     from pipeline.synth.people import sample_people
 
     out.mkdir(parents=True, exist_ok=True)
@@ -199,9 +352,18 @@ def synthesize(out: Path, cfg: MappingConfig, n_people: int, seed: int,
                                      [cfg] * len(tasks), [out] * len(tasks)))
     else:
         sessions = [_write_one(p, a, cfg, out) for p, a in tasks]
+    hand = []
+    if hand_prompts:
+        if jobs > 1 and len(people) > 1:
+            with ProcessPoolExecutor(max_workers=jobs) as pool:
+                hand = list(pool.map(_write_hand, people, [cfg] * len(people),
+                                     [out] * len(people)))
+        else:
+            hand = [_write_hand(p, cfg, out) for p in people]
     manifest = {"generator": GENERATOR, "seed": seed, "n_people": n_people,
                 "config": asdict(cfg.synth), "mirror": cfg.mirror,
-                "people": [asdict(p) for p in people], "sessions": sessions}
+                "people": [asdict(p) for p in people], "sessions": sessions,
+                "hand_prompts": hand}
     write_json(out / MANIFEST, manifest)
     return manifest
 
@@ -215,6 +377,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="number of participants (default: the profile's synth n_people)")
     p.add_argument("--jobs", type=int, default=min(os.cpu_count() or 1, 2),
                    help="parallel processes")
+    p.add_argument("--no-hand-prompts", action="store_true",
+                   help="skip the hand-prompt recordings (open/closed at three keyposes)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -224,8 +388,9 @@ def run(args: argparse.Namespace) -> int:
     seed = args.seed if args.seed is not None else int(synth.get("seed", 0))
     if n < 1:
         raise UserError(f"--people must be >= 1, got {n}")
-    m = synthesize(args.out, cfg, n, seed, max(args.jobs, 1))
+    m = synthesize(args.out, cfg, n, seed, max(args.jobs, 1), not args.no_hand_prompts)
     mistakes = sum(s["mistake"] != "none" for s in m["sessions"])
     print(f"calibration-synth: {len(m['sessions'])} sessions of {n} participants "
-          f"({mistakes} with a planted mistake) -> {args.out}")
+          f"({mistakes} with a planted mistake), {len(m['hand_prompts'])} hand-prompt "
+          f"recordings -> {args.out}")
     return 0

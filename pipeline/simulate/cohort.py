@@ -24,6 +24,7 @@ map file) and ``cohort.json`` (the run: configuration, cohort, exclusions).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 from concurrent.futures import ProcessPoolExecutor
@@ -115,6 +116,25 @@ def calibrate(sp: SimParticipant, profile: str) -> tuple[Any, list[dict[str, Any
     return pm, verdicts
 
 
+def _hand_calibration(sp: SimParticipant, res: Resources, tcfg: Any) -> tuple[Any, Any]:
+    """The participant's hand calibration (open/closed prompts at three keyposes, classified
+    by the trial's classifier): the teleop configuration with the fitted threshold, record."""
+    from pipeline.classify.adapt import calibrate_from_probs, gripper_for, model_info
+    from pipeline.kinect import FPS
+    from pipeline.mapping.calibsynth import hand_prompt_crops
+    from pipeline.mapping.config import load_config
+    from pipeline.simulate.gripper import BankCrops, classify_bank
+
+    crops, valid, prompt = hand_prompt_crops(sp, load_config(res.mapping_profile), tcfg.crop)
+    p = classify_bank(BankCrops(np.zeros(len(crops)), np.zeros(len(crops)), crops, valid),
+                      _model(str(res.classifier)))
+    hc = calibrate_from_probs(sp.pid, p, prompt, FPS, model_info(str(res.classifier)))
+    if hc is None:
+        return tcfg, None
+    return dataclasses.replace(tcfg, gripper=gripper_for(tcfg.gripper, hc.threshold)), \
+        hc.to_dict()
+
+
 def plan_factor(tasks_done: int, cfg: SimulateConfig) -> float:
     """Planning-time factor of a participant who has done ``tasks_done`` tasks so far."""
     return 1.0 + cfg.novelty_plan * math.exp(-tasks_done / cfg.familiarity_tasks)
@@ -148,7 +168,10 @@ def run_participant(index: int, sp: SimParticipant, res: Resources,
             raise UserError("simulate: hand_source 'classifier' needs a classifier model")
         bank = record_bank(sp, _model(res.classifier), cfg.bank_frames, cfg.seed,
                            tcfg.crop)
-        bank_stats = bank.stats()
+        tcfg, hand_cal = _hand_calibration(sp, res, tcfg) if cfg.hand_calibration \
+            else (tcfg, None)
+        bank_stats = bank.stats(0.5 if hand_cal is None else hand_cal["threshold"])
+        bank_stats["hand_calibration"] = hand_cal
 
         def hands(rng: np.random.Generator) -> Any:
             return ReplayHandState(bank, rng)

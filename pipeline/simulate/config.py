@@ -22,6 +22,8 @@ class SimulateConfig:
     noise_scale: float = 1.0  # multiplies every motor, perceptual and tracker noise
     hand_source: str = "classifier"  # "classifier" (recorded bank replay) or "ideal"
     bank_frames: int = 450  # frames of each participant's recorded hand bank (15 s)
+    hand_calibration: bool = True  # per-user hand calibration (pipeline.classify.adapt): the
+    #                                gripper threshold fitted to the participant's hand prompts
     playground_s: float = 120.0  # free practice before each mapping's first task (§7.2)
     novelty_plan: float = 0.6  # extra planning time on the first tasks (x plan_s) ...
     familiarity_tasks: float = 3.0  # ... decaying with this many tasks done (e-folding)

@@ -69,6 +69,12 @@ def run(args: argparse.Namespace) -> int:
     if not loaded.qa_accepted:
         print(f"warning: driving with a QA-rejected map ({args.map}) because of --force",
               file=sys.stderr)
+    from dataclasses import replace
+
+    from pipeline.classify.adapt import teleop_gripper
+
+    gripper, hand_cal = teleop_gripper(cfg.gripper, args.map, args.classifier)  # user's hand
+    cfg = replace(cfg, gripper=gripper)
     loop = TeleopLoop(classifier, loaded.mapping, loaded.workspace, source.intrinsics, cfg,
                       hand=loaded.hand)
     inputs = {"source": source.name, "participant": source.participant or "",
@@ -76,7 +82,8 @@ def run(args: argparse.Namespace) -> int:
               "mapping": which, "classifier": str(args.classifier),
               "classifier_window": str(classifier.n), "forced": str(bool(args.force)),
               "qa_accepted": str(loaded.qa_accepted), "realtime": str(bool(args.realtime)),
-              "profile": args.profile}
+              "profile": args.profile,
+              "hand_threshold": "" if hand_cal is None else f"{hand_cal.threshold:.4f}"}
     sinks: list[Any] = []
     viz = None
     if args.rrd or args.spawn:

@@ -1,0 +1,271 @@
+"""Per-user hand calibration: the classifier's decision threshold recalibrated to the user.
+
+During calibration the user is prompted to hold the hand open and closed at three keyposes
+(``pipeline.mapping.calibsynth.HAND_PROMPTS``; on disk a kind ``hands`` episode whose
+``/hand_state/label`` is the *prompted* state, docs/episode-format.md). The trained
+classifier reads those frames; the frames at least ``SETTLE_S`` after each prompt's onset
+(the user has reacted and finished the transition) give P(closed) of this user's open and
+closed hand. The per-user threshold ``tau`` is the cut that maximises balanced accuracy on
+them, shrunk towards 0.5 by the number of frames and bounded to [``TAU_MIN``, ``TAU_MAX``],
+so a handful of frames cannot move it far.
+
+Why a threshold and not fine-tuning the last layer: with ~100 prompted frames per state a
+fine-tuned layer overfits the three keyposes, while the threshold has one degree of freedom
+and corrects what is actually user-specific here (one person's open hand read at P(closed)
+0.3-0.6 because of hand size or posture); the comparison is in docs/classifier.md.
+
+The gripper's hysteresis band moves with it: ``close_above = tau + (close_above - 0.5)``,
+``open_below = tau - (0.5 - open_below)`` (:func:`gripper_for`). The calibration is stored
+beside the user's map as ``<participant>.hand.json``; teleop and the simulation read it
+(:func:`load_hand_calibration` refuses a corrupt one with a one-line :class:`UserError`).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+from typing import Any, Final
+
+import numpy as np
+
+from pipeline.errors import UserError
+
+FORMAT: Final[str] = "tps-lrcn-teleop/hand-calibration"
+VERSION: Final[int] = 1
+SETTLE_S: Final[float] = 0.8  # frames this long after a prompt's onset are used
+TAU_MIN, TAU_MAX = 0.1, 0.9
+SHRINK_FRAMES: Final[float] = 30.0  # pseudo-frames at tau = 0.5 (shrinkage of a small sample)
+
+
+@dataclass(frozen=True)
+class HandCalibration:
+    """The result of one user's hand calibration (JSON ``<participant>.hand.json``)."""
+
+    participant: str
+    threshold: float  # decision threshold on P(closed) for this user
+    method: str  # "threshold"
+    model: dict[str, Any]  # the classifier it was fitted for: cid, dataset_hash, path
+    n_open: int  # prompted frames used
+    n_closed: int
+    accuracy_default: float  # % on the prompted frames at 0.5
+    accuracy_adapted: float  # % at ``threshold``
+    source: str = ""  # the hand-prompt episode
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def prompt_mask(prompt: np.ndarray, fps: float, settle_s: float = SETTLE_S) -> np.ndarray:
+    """(T,) bool: frames with a prompt (0/1) at least ``settle_s`` after that prompt began."""
+    prompt = np.asarray(prompt)
+    out = np.zeros(len(prompt), dtype=bool)
+    settle = int(round(settle_s * fps))
+    start = 0
+    for t in range(1, len(prompt) + 1):
+        if t == len(prompt) or prompt[t] != prompt[start]:
+            if prompt[start] in (0, 1):
+                out[start + settle:t] = True
+            start = t
+    return out
+
+
+def fit_threshold(p: np.ndarray, y: np.ndarray) -> float:
+    """The balanced-accuracy-optimal cut of P(closed) ``p`` (N,) for 0/1 ``y`` (N,), shrunk."""
+    p, y = np.asarray(p, float), np.asarray(y).astype(bool)
+    ok = np.isfinite(p)
+    p, y = p[ok], y[ok]
+    if y.all() or (~y).all():
+        return 0.5
+    cands = np.unique(np.clip(np.r_[p, 0.5], TAU_MIN, TAU_MAX))
+    mids = np.unique(np.r_[(cands[1:] + cands[:-1]) / 2.0, 0.5])
+    tpr = np.array([(p[y] >= c).mean() for c in mids])
+    tnr = np.array([(p[~y] < c).mean() for c in mids])
+    bal = (tpr + tnr) / 2.0
+    best = mids[bal >= bal.max() - 1e-12]
+    tau = float(best[np.argmin(np.abs(best - 0.5))])  # ties: the cut nearest 0.5
+    n = float(min(y.sum(), (~y).sum()))
+    tau = 0.5 + (tau - 0.5) * n / (n + SHRINK_FRAMES)
+    return float(np.clip(tau, TAU_MIN, TAU_MAX))
+
+
+def calibrate_from_probs(participant: str, p: np.ndarray, prompt: np.ndarray, fps: float,
+                         model_info: dict[str, Any], source: str = "") -> HandCalibration | None:
+    """Fit the user's threshold from P(closed) (T,) (NaN = lost) and prompts (T,) (-1/0/1)."""
+    m = prompt_mask(prompt, fps) & np.isfinite(p)
+    y = np.asarray(prompt)[m] == 1
+    if y.sum() < 5 or (~y).sum() < 5:
+        return None
+    pm = np.asarray(p)[m]
+    tau = fit_threshold(pm, y)
+    return HandCalibration(participant, tau, "threshold", model_info, int((~y).sum()),
+                           int(y.sum()), 100.0 * float(((pm >= 0.5) == y).mean()),
+                           100.0 * float(((pm >= tau) == y).mean()), source)
+
+
+def gripper_for(gripper: Any, threshold: float) -> Any:
+    """The teleop gripper configuration with its hysteresis band centred on ``threshold``."""
+    shift = float(threshold) - 0.5
+    return replace(gripper, close_above=float(np.clip(gripper.close_above + shift, 0.0, 1.0)),
+                   open_below=float(np.clip(gripper.open_below + shift, 0.0, 1.0)))
+
+
+def model_info(path: str | Path) -> dict[str, Any]:
+    """What identifies a classifier model file: path, configuration id, dataset hash."""
+    from pipeline.classify.modelfile import read_meta
+    from pipeline.classify.models import config_from_dict
+
+    meta = read_meta(path)
+    return {"path": str(path), "cid": config_from_dict(meta.get("config")).cid,
+            "dataset_hash": meta.get("dataset_hash")}
+
+
+def hand_path(map_path: str | Path) -> Path:
+    """``<participant>.hand.json`` beside the map ``<participant>.json``."""
+    p = Path(map_path)
+    return p.with_name(f"{p.stem}.hand.json")
+
+
+def save_hand_calibration(path: str | Path, participant: str,
+                          calibrations: list[HandCalibration]) -> Path:
+    """Write ``<participant>.hand.json``: one calibration per classifier model, atomically."""
+    from pipeline.atomic import write_json
+
+    write_json(Path(path), {"format": FORMAT, "version": VERSION, "participant": participant,
+                            "calibrations": [asdict(c) for c in calibrations]})
+    return Path(path)
+
+
+def _check_entry(d: Any, path: Path) -> HandCalibration:
+    if not isinstance(d, dict):
+        raise UserError(f"hand calibration {path}: an entry is not a JSON object")
+    tau = d.get("threshold")
+    if not isinstance(tau, (int, float)) or isinstance(tau, bool) or not math.isfinite(tau) \
+            or not TAU_MIN <= tau <= TAU_MAX:
+        raise UserError(f"hand calibration {path}: threshold {tau!r}; expected a number in "
+                        f"[{TAU_MIN}, {TAU_MAX}]")
+    if not isinstance(d.get("model"), dict):
+        raise UserError(f"hand calibration {path}: an entry lacks its model")
+    try:
+        return HandCalibration(**d)
+    except TypeError as exc:
+        raise UserError(f"hand calibration {path}: malformed entry ({exc})") from None
+
+
+def load_hand_calibration(path: str | Path) -> list[HandCalibration]:
+    """Read and check a hand calibration file; anything malformed is a one-line UserError."""
+    path = Path(path)
+    try:
+        d = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise UserError(f"hand calibration {path}: not readable JSON ({exc})") from None
+    if not isinstance(d, dict) or d.get("format") != FORMAT:
+        raise UserError(f"hand calibration {path}: not a hand calibration file (expected "
+                        f"format {FORMAT!r})")
+    if d.get("version") != VERSION:
+        raise UserError(f"hand calibration {path}: version {d.get('version')!r}; this code "
+                        f"reads version {VERSION}")
+    entries = d.get("calibrations")
+    if not isinstance(entries, list):
+        raise UserError(f"hand calibration {path}: 'calibrations' is not a list")
+    return [_check_entry(e, path) for e in entries]
+
+
+def for_model(calibrations: list[HandCalibration], info: dict[str, Any]
+              ) -> HandCalibration | None:
+    """The calibration fitted for the classifier ``info`` (same cid and dataset), or None."""
+    for c in calibrations:
+        if all(c.model.get(k) == info.get(k) for k in ("cid", "dataset_hash")):
+            return c
+    return None
+
+
+def teleop_gripper(gripper: Any, map_path: str | Path, classifier_path: str | Path) -> tuple[
+        Any, HandCalibration | None]:
+    """The gripper configuration teleop uses with the map at ``map_path`` (hook for the CLI).
+
+    Without ``<participant>.hand.json`` beside the map, or without an entry for this
+    classifier (one line on stderr): unchanged. A corrupt file is a :class:`UserError`.
+    """
+    import sys
+
+    hp = hand_path(map_path)
+    if not hp.exists():
+        return gripper, None
+    hc = for_model(load_hand_calibration(hp), model_info(classifier_path))
+    if hc is None:
+        print(f"warning: {hp} has no hand calibration for classifier {classifier_path}; "
+              "using the default threshold 0.5", file=sys.stderr)
+        return gripper, None
+    return gripper_for(gripper, hc.threshold), hc
+
+
+def is_hand_prompts(path: str | Path) -> bool:
+    """Whether an episode file is a hand-prompt recording (kind hands, ``x.prompts`` hand)."""
+    from pipeline.episode import open_episode
+
+    meta = open_episode(path).meta
+    return meta.kind == "hands" and meta.extra.get("prompts") == "hand"
+
+
+def calibrate_hand_episode(path: str | Path, model: Any, info: dict[str, Any],
+                           crop_cfg: Any) -> HandCalibration | None:
+    """Crop a hand-prompt recording, classify it as teleop does, fit the user's threshold."""
+    from pipeline.episode import UNKNOWN, open_episode
+    from pipeline.hands import crop_hand
+    from pipeline.simulate.gripper import BankCrops, classify_bank
+
+    reader = open_episode(path, kind="hands")
+    crops, valid, prompt = [], [], []
+    for fr in reader.frames():
+        c = crop_hand(fr.depth_mm, fr.joints, reader.intrinsics, crop_cfg)
+        crops.append(c.image)
+        valid.append(c.valid)
+        prompt.append(fr.label if fr.label != UNKNOWN else -1)
+    bank = BankCrops(np.zeros(len(crops)), np.zeros(len(crops)), np.array(crops),
+                     np.array(valid))
+    p = classify_bank(bank, model)
+    return calibrate_from_probs(reader.meta.participant, p, np.array(prompt), reader.meta.fps,
+                                info, str(path))
+
+
+DEFAULT_MODELS: Final[tuple[str, ...]] = ("dataset/derived/models/lrcn.safetensors",
+                                         "dataset/derived/models/cnn.safetensors")
+
+
+def hand_calibration_step(hand_paths: list[Path], maps_dir: Path, pids: list[str],
+                          classifiers: list[Path] | None, profile: str) -> None:
+    """``calibrate``'s hand part: ``<pid>.hand.json`` beside each map that has hand prompts.
+
+    One line per participant without prompts (hand calibration skipped), and one line when
+    no classifier model exists yet.
+    """
+    from pipeline.classify.modelfile import load_model
+    from pipeline.teleop.config import load_config as teleop_config
+
+    by_pid: dict[str, Path] = {}
+    from pipeline.episode import open_episode
+
+    for p in hand_paths:
+        by_pid[open_episode(p).meta.participant] = p
+    missing = [pid for pid in pids if pid not in by_pid]
+    if missing:
+        print(f"calibrate: no hand prompts for {', '.join(missing)}: hand calibration skipped "
+              "(the classifier's default threshold 0.5 is used)")
+    todo = [pid for pid in pids if pid in by_pid]
+    if not todo:
+        return
+    paths = classifiers or [Path(m) for m in DEFAULT_MODELS if Path(m).is_file()]
+    if not paths:
+        print("calibrate: no classifier model (make grid): hand calibration skipped")
+        return
+    crop = teleop_config(profile).crop
+    models = [(load_model(m), model_info(m)) for m in paths]
+    for pid in todo:
+        cals = [c for m, info in models
+                if (c := calibrate_hand_episode(by_pid[pid], m, info, crop)) is not None]
+        if cals:
+            save_hand_calibration(maps_dir / f"{pid}.hand.json", pid, cals)
+    print(f"calibrate: hand calibration of {len(todo)} participant(s) for "
+          f"{len(models)} classifier(s) -> {maps_dir}/<participant>.hand.json")
