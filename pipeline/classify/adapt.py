@@ -5,9 +5,8 @@ During calibration the user is prompted to hold the hand open and closed at thre
 ``/hand_state/label`` is the *prompted* state, docs/episode-format.md). The trained
 classifier reads those frames; the frames at least ``SETTLE_S`` after each prompt's onset
 (the user has reacted and finished the transition) give P(closed) of this user's open and
-closed hand. The per-user threshold ``tau`` is the cut that maximises balanced accuracy on
-them, shrunk towards 0.5 by the number of frames and bounded to [``TAU_MIN``, ``TAU_MAX``],
-so a handful of frames cannot move it far.
+closed hand. The per-user threshold ``tau`` is where a Platt recalibration of P(closed)
+fitted to them crosses 0.5 (:func:`fit_threshold`), bounded to [``TAU_MIN``, ``TAU_MAX``].
 
 Why a threshold and not fine-tuning the last layer: with ~100 prompted frames per state a
 fine-tuned layer overfits the three keyposes, while the threshold has one degree of freedom
@@ -36,7 +35,7 @@ FORMAT: Final[str] = "tps-lrcn-teleop/hand-calibration"
 VERSION: Final[int] = 1
 SETTLE_S: Final[float] = 0.8  # frames this long after a prompt's onset are used
 TAU_MIN, TAU_MAX = 0.1, 0.9
-SHRINK_FRAMES: Final[float] = 30.0  # pseudo-frames at tau = 0.5 (shrinkage of a small sample)
+PRIOR: Final[float] = 0.01  # penalty weight pulling the user's recalibration to the identity
 
 
 @dataclass(frozen=True)
@@ -71,22 +70,35 @@ def prompt_mask(prompt: np.ndarray, fps: float, settle_s: float = SETTLE_S) -> n
     return out
 
 
-def fit_threshold(p: np.ndarray, y: np.ndarray) -> float:
-    """The balanced-accuracy-optimal cut of P(closed) ``p`` (N,) for 0/1 ``y`` (N,), shrunk."""
-    p, y = np.asarray(p, float), np.asarray(y).astype(bool)
+def fit_threshold(p: np.ndarray, y: np.ndarray, prior: float = PRIOR) -> float:
+    """The user's decision threshold from P(closed) ``p`` (N,) and prompted states ``y`` (N,).
+
+    Platt recalibration of the classifier for this user, ``q = sigmoid(a logit(p) + b)``,
+    fitted by penalised maximum likelihood (penalty ``prior ((a - 1)^2 + b^2)`` per frame,
+    i.e. towards the classifier as it is); the threshold is where ``q = 0.5``:
+    ``tau = sigmoid(-b / a)``. Unlike the accuracy-optimal cut, this uses every frame's
+    margin, so one stray frame cannot move the threshold far. scipy's L-BFGS does the fit.
+    """
+    from scipy.optimize import minimize
+
+    p, y = np.asarray(p, float), np.asarray(y).astype(float)
     ok = np.isfinite(p)
-    p, y = p[ok], y[ok]
-    if y.all() or (~y).all():
+    p, y = np.clip(p[ok], 1e-6, 1 - 1e-6), y[ok]
+    if len(y) == 0 or y.min() == y.max():
         return 0.5
-    cands = np.unique(np.clip(np.r_[p, 0.5], TAU_MIN, TAU_MAX))
-    mids = np.unique(np.r_[(cands[1:] + cands[:-1]) / 2.0, 0.5])
-    tpr = np.array([(p[y] >= c).mean() for c in mids])
-    tnr = np.array([(p[~y] < c).mean() for c in mids])
-    bal = (tpr + tnr) / 2.0
-    best = mids[bal >= bal.max() - 1e-12]
-    tau = float(best[np.argmin(np.abs(best - 0.5))])  # ties: the cut nearest 0.5
-    n = float(min(y.sum(), (~y).sum()))
-    tau = 0.5 + (tau - 0.5) * n / (n + SHRINK_FRAMES)
+    z = np.log(p / (1 - p))
+
+    def loss(w: np.ndarray) -> tuple[float, np.ndarray]:
+        s = w[0] * z + w[1]
+        q = 1.0 / (1.0 + np.exp(-s))
+        nll = np.mean(np.logaddexp(0.0, s) - y * s)
+        g = np.array([np.mean((q - y) * z), np.mean(q - y)])
+        pen = prior * ((w[0] - 1.0) ** 2 + w[1] ** 2)
+        return nll + pen, g + 2 * prior * np.array([w[0] - 1.0, w[1]])
+
+    w = minimize(loss, np.array([1.0, 0.0]), jac=True, method="L-BFGS-B",
+                 bounds=[(0.05, 20.0), (-20.0, 20.0)]).x
+    tau = 1.0 / (1.0 + np.exp(w[1] / w[0]))
     return float(np.clip(tau, TAU_MIN, TAU_MAX))
 
 

@@ -1,0 +1,120 @@
+"""Per-user hand calibration: the fitted threshold, its file, and teleop refusing a bad one."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from _fixtures_teleop import episode_file, map_file, tiny_model
+
+from pipeline.__main__ import COMMANDS
+from pipeline.classify.adapt import (
+    HandCalibration,
+    calibrate_from_probs,
+    fit_threshold,
+    for_model,
+    gripper_for,
+    hand_path,
+    load_hand_calibration,
+    model_info,
+    prompt_mask,
+    save_hand_calibration,
+)
+from pipeline.cli import run_commands
+from pipeline.errors import UserError
+from pipeline.teleop.filters import GripperConfig
+
+
+def test_threshold_follows_a_user_whose_open_hand_reads_high():
+    rng = np.random.default_rng(0)
+    y = np.r_[np.zeros(120), np.ones(120)]
+    fair = np.r_[rng.uniform(0.0, 0.3, 120), rng.uniform(0.7, 1.0, 120)]
+    high_open = np.r_[rng.uniform(0.35, 0.7, 120), rng.uniform(0.85, 1.0, 120)]
+    t_fair, t_high = fit_threshold(fair, y), fit_threshold(high_open, y)
+    assert abs(t_fair - 0.5) < 0.1
+    assert t_high > 0.6
+    assert ((high_open >= t_high) == y).mean() > ((high_open >= 0.5) == y).mean()
+
+
+def test_one_stray_frame_does_not_move_the_threshold_far():
+    rng = np.random.default_rng(1)
+    y = np.r_[np.zeros(100), np.ones(100)]
+    p = np.r_[rng.uniform(0.0, 0.2, 100), rng.uniform(0.8, 1.0, 100)]
+    p[0] = 0.79
+    assert abs(fit_threshold(p, y) - 0.5) < 0.1
+
+
+def test_prompt_mask_skips_the_reaction_after_each_prompt():
+    prompt = np.r_[np.full(10, -1), np.zeros(60), np.ones(60), np.full(5, -1)]
+    m = prompt_mask(prompt, fps=30.0, settle_s=0.5)
+    assert m.sum() == 2 * (60 - 15)
+    assert not m[10:25].any() and m[25:70].all() and not m[70:85].any()
+
+
+def test_gripper_band_moves_with_the_threshold():
+    g = gripper_for(GripperConfig(close_above=0.6, open_below=0.4), 0.7)
+    assert g.close_above == pytest.approx(0.8) and g.open_below == pytest.approx(0.6)
+    assert g.debounce_frames == 3
+
+
+def test_too_few_prompted_frames_give_no_calibration():
+    p = np.full(20, 0.2)
+    prompt = np.r_[np.zeros(10), np.full(10, -1)]
+    assert calibrate_from_probs("u1", p, prompt, 30.0, {}) is None
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    d = tmp_path_factory.mktemp("adapt")
+    return {"episode": episode_file(d), "model": tiny_model(d, n=4), "map": map_file(d),
+            "dir": d}
+
+
+def _cal(model, tau=0.62):
+    return HandCalibration("syn01", tau, "threshold", model_info(model), 60, 60, 95.0, 97.0)
+
+
+def test_file_round_trip_and_model_match(files, tmp_path):
+    path = save_hand_calibration(tmp_path / "syn01.hand.json", "syn01", [_cal(files["model"])])
+    cals = load_hand_calibration(path)
+    assert cals[0].threshold == pytest.approx(0.62)
+    assert for_model(cals, model_info(files["model"])) is not None
+    assert for_model(cals, {"cid": "other", "dataset_hash": None}) is None
+
+
+@pytest.mark.parametrize("content", ["{not json", json.dumps({"format": "x"}),
+                                     "THRESHOLD_NAN", "THRESHOLD_STR"])
+def test_corrupt_calibration_is_refused(files, tmp_path, content):
+    path = tmp_path / "syn01.hand.json"
+    save_hand_calibration(path, "syn01", [_cal(files["model"])])
+    if content.startswith("THRESHOLD"):
+        d = json.loads(path.read_text())
+        d["calibrations"][0]["threshold"] = "high" if content.endswith("STR") else float("nan")
+        path.write_text(json.dumps(d))
+    else:
+        path.write_text(content)
+    with pytest.raises(UserError):
+        load_hand_calibration(path)
+
+
+def _teleop(files, out, map_path):
+    return run_commands("python -m pipeline", "", COMMANDS,
+                        ["teleop", "--replay", str(files["episode"]), "--map", str(map_path),
+                         "--classifier", str(files["model"]), "--out", str(out)])
+
+
+def test_teleop_uses_the_calibration_and_refuses_a_corrupt_one(files, tmp_path, capsys):
+    m = tmp_path / "syn01.json"
+    m.write_text(files["map"].read_text())
+    save_hand_calibration(hand_path(m), "syn01", [_cal(files["model"], 0.7)])
+    assert _teleop(files, tmp_path / "a.mcap", m) == 0
+    summary = json.loads((tmp_path / "a.summary.json").read_text())
+    assert "0.7000" in json.dumps(summary)
+    capsys.readouterr()
+    hand_path(m).write_text('{"format": "tps-lrcn-teleop/hand-calibration", "version": 1, '
+                            '"calibrations": [{"threshold": 7}]}')
+    assert _teleop(files, tmp_path / "b.mcap", m) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "hand calibration" in err[0]
+    assert not (tmp_path / "b.mcap").exists()

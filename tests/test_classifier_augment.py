@@ -1,0 +1,104 @@
+"""Training augmentation: one transform per window, binary crops, the paper's method untouched."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from _fixtures_classifier import blob
+
+from pipeline.classify.augment import AugmentConfig, augment_crops, profile_augment
+from pipeline.classify.models import CNNConfig, LRCNConfig, build_model
+from pipeline.classify.train import TrainConfig, WindowSet, fit
+from pipeline.errors import UserError
+
+
+def crops(n: int, seed: int = 0) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    return np.stack([blob(rng, bool(i % 2), 0.0) for i in range(n)])
+
+
+def test_frames_of_one_group_share_the_transform():
+    c = crops(1)
+    stack = np.repeat(c, 6, axis=0)
+    cfg = AugmentConfig(edge_dropout=0.0, pixel_dropout=0.0, probability=1.0)
+    out = augment_crops(stack, np.array([0, 0, 0, 1, 1, 1]), cfg, np.random.default_rng(3))
+    assert set(np.unique(out)) <= {0, 1} and out.dtype == np.uint8
+    assert (out[0] == out[1]).all() and (out[1] == out[2]).all()
+    assert (out[3] == out[4]).all()
+    assert not (out[0] == out[3]).all()  # another window, another transform
+
+
+def test_zero_ranges_are_the_identity_and_input_is_not_modified():
+    c = crops(4)
+    before = c.copy()
+    cfg = AugmentConfig(rotation_deg=0, scale=0, shift_px=0, morph_px=0, edge_dropout=0,
+                        pixel_dropout=0)
+    out = augment_crops(c, np.arange(4), cfg, np.random.default_rng(0))
+    assert (out == c).all() and (c == before).all()
+
+
+def test_rotation_by_90_degrees_turns_the_hand():
+    c = crops(1)  # open hand: fingers up
+    cfg = AugmentConfig(rotation_deg=90, scale=0, shift_px=0, morph_px=0, edge_dropout=0,
+                        pixel_dropout=0, probability=1.0)
+    rng = np.random.default_rng(0)
+    out = augment_crops(np.repeat(c, 200, 0), np.arange(200), cfg, rng)
+    # the pixel count survives a rotation (up to resampling and pixels rotated out)
+    assert abs(out.sum((1, 2)).mean() - c.sum()) < 0.1 * c.sum()
+    assert (out != c).any(axis=(1, 2)).mean() > 0.9
+
+
+def test_dilation_grows_and_erosion_shrinks():
+    c = crops(1)
+    base = dict(rotation_deg=0, scale=0, shift_px=0, edge_dropout=0, pixel_dropout=0,
+                probability=1.0, morph_px=2)
+    out = augment_crops(np.repeat(c, 40, 0), np.arange(40), AugmentConfig(**base),
+                        np.random.default_rng(1))
+    sums = out.sum((1, 2))
+    assert sums.max() > c.sum() > sums.min()
+
+
+def test_bad_config_is_a_user_error():
+    with pytest.raises(UserError):
+        AugmentConfig.from_dict({"rotation": 10})
+    with pytest.raises(UserError):
+        AugmentConfig(scale=1.5)
+    assert profile_augment(None) is None
+    assert profile_augment({"enabled": False}) is None
+
+
+@pytest.mark.parametrize("cfg,block", [(CNNConfig((5,), 2, (4, 0), (0.0, 0.0)), 1),
+                                       (LRCNConfig((5,), 2, 3, (0.0, 0.0), n=3), 1),
+                                       (LRCNConfig((5,), 2, 3, (0.0, 0.0), n=3), 4)])
+def test_fit_calls_the_hook_with_one_group_per_window(cfg, block):
+    frames = crops(40)
+    rows = np.arange(2, 40)[:, None] + np.arange(-cfg.n + 1, 1)[None]
+    data = WindowSet(frames, rows, (np.arange(2, 40) % 2).astype(np.int64))
+    seen = []
+
+    def hook(c, g, rng):
+        seen.append((len(c), len(np.unique(g))))
+        return c
+
+    torch.manual_seed(0)
+    fit(build_model(cfg), data, TrainConfig(epochs=1, batch_size=8, block=block), 0, hook)
+    assert seen
+    for n_crops, n_groups in seen:
+        if block == 1:  # every window is its own group with its own n frames
+            assert n_crops == n_groups * cfg.n
+        else:  # a block's windows share their frames
+            assert n_crops < 8 * cfg.n
+
+
+def test_identity_hook_trains_exactly_as_without_augmentation():
+    frames = crops(40)
+    rows = np.arange(40)[:, None]
+    data = WindowSet(frames, rows, (np.arange(40) % 2).astype(np.int64))
+    cfg = CNNConfig((5,), 2, (4, 0), (0.0, 0.0))
+    out = []
+    for hook in (None, lambda c, g, rng: c):
+        torch.manual_seed(0)
+        m = build_model(cfg)
+        out.append(fit(m, data, TrainConfig(epochs=2, batch_size=8), 0, hook)["train_loss"])
+    assert np.allclose(out[0], out[1])

@@ -1,0 +1,115 @@
+"""Domain randomisation and sensor profiles: factors in range, labels from the rendered hand."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pipeline.errors import UserError
+from pipeline.kinect import JOINT, KINECT_V2
+from pipeline.synth.body import DEFAULT_SHAPE, BodyPose, HandShape, _hand_parts, pose_body
+from pipeline.synth.domain import DomainConfig, draw_domain, teleop_points
+from pipeline.synth.episodes import SynthConfig, generate_episode
+from pipeline.synth.people import sample_people
+from pipeline.synth.render import SENSORS, sensor_depth_mm
+
+
+def test_default_shape_is_the_original_hand():
+    person = sample_people(1, seed=0)[0]
+    for c in (0.0, 0.4, 1.0):
+        a, b, r = _hand_parts(person, c)
+        a2, b2, r2 = _hand_parts(person, c, HandShape())
+        assert np.array_equal(a, a2) and np.array_equal(b, b2) and np.array_equal(r, r2)
+    assert DEFAULT_SHAPE == HandShape()
+
+
+def test_drawn_factors_lie_in_their_ranges():
+    cfg = DomainConfig(sensors={"kinect_v2": 1.0, "stereo": 1.0})
+    people = sample_people(5, seed=0)
+    doms = [draw_domain(p, e, cfg) for p in people for e in range(6)]
+    d = np.array([x.person.distance_m for x in doms])
+    assert d.min() >= 0.8 and d.max() <= 3.5 and np.ptp(d) > 1.0
+    spin = np.rad2deg([x.shape.spin for x in doms])
+    assert np.abs(spin).max() <= 90 and np.ptp(spin) > 60
+    assert {x.sensor for x in doms} == {"kinect_v2", "stereo"}
+    assert all(0.85 * p.hand_length_m <= x.person.hand_length_m <= 1.18 * p.hand_length_m
+               for p, x in zip(np.repeat(people, 6), doms, strict=True))
+    # deterministic per (person, episode)
+    assert draw_domain(people[0], 2, cfg) == draw_domain(people[0], 2, cfg)
+
+
+def test_unknown_keys_and_sensors_are_user_errors():
+    with pytest.raises(UserError):
+        DomainConfig.from_dict({"distance": [1, 2]})
+    with pytest.raises(UserError):
+        DomainConfig.from_dict({"sensors": {"lidar": 1.0}})
+    assert not DomainConfig.from_dict(None).enabled
+
+
+def test_teleop_points_span_the_keyposes_and_task_region():
+    person = sample_people(1, seed=0)[0]
+    pts = teleop_points(person)
+    assert pts.shape == (24, 3)
+    assert np.linalg.norm(pts[:16], axis=1).max() == pytest.approx(person.comfortable_reach_m)
+    assert np.ptp(pts[:, 0]) > 0.3 and np.ptp(pts[:, 1]) > 0.2
+
+
+def test_in_plane_rotation_turns_the_fingers_in_the_image():
+    person = sample_people(1, seed=0)[0]
+    tips = []
+    for spin in (0.0, np.pi / 2):
+        j = pose_body(person, BodyPose(hand_rs=np.array([-0.1, 0.0, 0.4]),
+                                       shape=HandShape(spin=spin))).joints
+        d = KINECT_V2.project(j[JOINT["HandTipRight"]]) - KINECT_V2.project(j[JOINT["WristRight"]])
+        tips.append(d / np.linalg.norm(d))
+    assert abs(tips[0][1]) > 0.8  # fingers up in the image (v decreases)
+    assert abs(tips[1][0]) > 0.8  # fingers sideways
+
+
+def test_labels_follow_the_rendered_mean_finger_closure():
+    person = sample_people(2, seed=3)[1]
+    cfg = SynthConfig(domain={"curl_p": 1.0, "curl_max": 0.4})
+    ep, closure = generate_episode(person, 0, cfg, n_frames=90)
+    np.testing.assert_array_equal(ep.labels, closure > 0.5)
+    assert ep.meta.extra["sensor"] == "kinect_v2" and "spin_deg" in ep.meta.extra
+    curl = np.array([float(x) for x in ep.meta.extra["curl"].split(",")])
+    # a curled finger never opens further than its curl: the open hand's true closure is
+    # at least the mean curl
+    assert closure.min() >= curl.mean() - 1e-9
+
+
+def _scene():
+    z = np.full((60, 80), 3.0, np.float32)
+    z[20:40, 30:50] = 1.2  # a near block in front of a wall
+    return z, np.ones_like(z)
+
+
+def test_structured_light_quantises_disparity_and_shadows_an_edge():
+    z, cos = _scene()
+    s = SENSORS["kinect_v1"]
+    mm = sensor_depth_mm(z, cos, np.random.default_rng(0), s)
+    wall = mm[5:15, :][mm[5:15, :] > 0].astype(float) / 1000
+    disp = s.focal_baseline_px_m / wall
+    steps = disp / s.disparity_step_px
+    assert np.abs(steps - np.round(steps)).max() < 0.02  # on the 1/8-pixel grid
+    # the projector's shadow: missing wall left of the block's left edge, none on the right
+    left = (mm[22:38, 30 - 12:30] == 0).mean()
+    right = (mm[22:38, 51:60] == 0).mean()
+    assert left > 0.5 > right
+
+
+def test_stereo_noise_grows_with_depth_and_tof_is_unchanged():
+    rng = np.random.default_rng(1)
+    for near, far in [(1.0, 3.0)]:
+        out = []
+        for d in (near, far):
+            z = np.full((80, 80), d, np.float32)
+            mm = sensor_depth_mm(z, np.ones_like(z), rng, SENSORS["stereo"]).astype(float)
+            out.append(mm[mm > 0].std())
+        assert out[1] > 4 * out[0]
+    z, cos = _scene()
+    a = sensor_depth_mm(z, cos, np.random.default_rng(2), SENSORS["kinect_v2"])
+    from pipeline.synth.render import SensorModel
+
+    b = sensor_depth_mm(z, cos, np.random.default_rng(2), SensorModel())
+    assert np.array_equal(a, b)
