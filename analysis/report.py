@@ -453,6 +453,19 @@ def classifier_section(reports: Path) -> Section:
         sec.blocks.append(table(pd.DataFrame(rows), "CNN vs LRCN vs baseline",
                                 f"reports/{CLASSIFIER[3].rel}; baseline: a threshold on the "
                                 "crop's hand-pixel fraction fitted on the training fold"))
+    from pipeline.classify.generalise import comparison_table
+
+    gen = comparison_table(summary if isinstance(summary, dict) else None,
+                           _load_json(reports / "tables" / "generalisation.json"))
+    if gen is not None:  # the generalisation protocol beside the paper's (docs/classifier.md)
+        sec.blocks.append(table(gen, "CNN vs LRCN vs baseline: paper protocol and generalisation",
+                                "reports/tables/generalisation.json; unseen simulated people in "
+                                "teleoperation poses, other sensor profiles, real SR305 palms"))
+        for png, title in (("classifier_reliability.png", "Reliability of P(closed)"),
+                           ("real_open_palms.png", "Real open palms (SR305) with P(closed)")):
+            if (reports / "figures" / png).is_file():
+                sec.blocks.append(figure(reports / "figures" / png, title,
+                                         f"reports/figures/{png}"))
     for art in CLASSIFIER:
         sec.blocks.extend(artifact_blocks(reports, art))
     return sec

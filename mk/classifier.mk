@@ -29,3 +29,11 @@ classifier-rerun: $(CLF_RRD) ## Rerun log of the best LRCN's P(closed) vs label 
 
 ALL_TARGETS += $(CLF_OUT) $(CLF_RRD)
 BENCH_TARGETS += bench/results/classifier.json
+
+# Perception benchmark (docs/classifier.md): the deployed models on unseen people, other
+# sensors, real SR305 palms; failed attempts of the simulated cohort.
+bench/results/perception.json: bench/perception.py $(CLF_OUT) $(DERIVED)/simulated/cohort.json \
+    | $(INSTALLED)
+	$(PY) bench/perception.py --profile $(PROFILE) --models $(CLF_MODELS) --hands $(CLF_HANDS) \
+	  --simulated $(DERIVED)/simulated --out $@
+BENCH_TARGETS += bench/results/perception.json

@@ -118,3 +118,45 @@ def test_teleop_uses_the_calibration_and_refuses_a_corrupt_one(files, tmp_path, 
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "hand calibration" in err[0]
     assert not (tmp_path / "b.mcap").exists()
+
+
+def _hand_prompt_file(directory):
+    """The teleop fixture episode relabelled as a hand-prompt recording of syn01."""
+    import dataclasses
+
+    from _fixtures_teleop import episode
+
+    from pipeline.episode import write_episode
+
+    ep = episode()
+    n = len(ep)
+    prompt = np.r_[np.full(5, -1), np.zeros((n - 5) // 2), np.ones(n - 5 - (n - 5) // 2)]
+    meta = dataclasses.replace(ep.meta, participant="syn01", episode="hand",
+                               extra={"prompts": "hand"})
+    ep = dataclasses.replace(ep, meta=meta, labels=prompt.astype(np.int8))
+    return write_episode(directory / "syn01_hand.mcap", ep)
+
+
+def test_calibrate_writes_the_hand_calibration_or_says_it_skipped(files, tmp_path, capsys):
+    from _fixtures_mapping import session
+    from test_mapping_calibration import _profile
+
+    from pipeline.episode import write_episode
+    from pipeline.mapping.calibrate import add_arguments  # noqa: F401 (the CLI under test)
+
+    d = tmp_path / "sessions"
+    d.mkdir()
+    write_episode(d / "syn01_cal1.mcap", session()[0])
+    prof = _profile(tmp_path)
+    cmd = {"calibrate": "pipeline.mapping.calibrate"}
+    argv = ["calibrate", str(d), "--maps", str(tmp_path / "maps"), "--profile", prof,
+            "--classifier", str(files["model"]), "--exit-zero"]
+    assert run_commands("python -m pipeline", "", cmd, argv) == 0
+    out = capsys.readouterr().out
+    assert "no hand prompts for syn01: hand calibration skipped" in out
+    assert (tmp_path / "maps" / "syn01.json").is_file()
+    assert not (tmp_path / "maps" / "syn01.hand.json").exists()
+    _hand_prompt_file(d)
+    assert run_commands("python -m pipeline", "", cmd, argv) == 0
+    cals = load_hand_calibration(tmp_path / "maps" / "syn01.hand.json")
+    assert cals[0].model == model_info(files["model"]) and cals[0].n_open >= 5

@@ -304,3 +304,37 @@ def _jsonable(x: Any) -> Any:
     if isinstance(x, np.ndarray):
         return _jsonable(x.tolist())
     return x
+
+
+def comparison_table(summary: dict[str, Any] | None, gen: dict[str, Any] | None
+                     ) -> pd.DataFrame | None:
+    """CNN vs LRCN vs baseline: the paper's protocol (grid selection, 2-fold CV) beside the
+    generalisation protocol of the deployed models (one row per model; for the report)."""
+    if not gen:
+        return None
+    protocols = (summary or {}).get("protocols", {})
+    rows = []
+    for name in ("cnn", "lrcn", "baseline"):
+        row: dict[str, Any] = {"model": name.upper() if name != "baseline" else "baseline"}
+        for p, entry in protocols.items():
+            best = entry.get(name) or {}
+            row[f"CV {p} (%)"] = best.get("accuracy")
+        if name == "baseline":
+            g = gen.get("baseline") or {}
+            row.update({"unseen people mean (%)": g.get("unseen_people_task_pose_acc_mean"),
+                        "worst person (%)": g.get("unseen_people_task_pose_acc_min"),
+                        "cross-sensor (%)": g.get("cross_sensor_acc")})
+        elif name in gen.get("models", {}):
+            ev = gen["models"][name]
+            u, real = ev["unseen"], ev.get("real_palms")
+            row.update({"deployed": ev["cid"] if ev.get("deployed") else f"{ev['cid']} (grid)",
+                        "unseen people mean (%)": u["acc_mean"],
+                        "worst person (%)": u["acc_min"],
+                        "hold flips /s (max)": u["hold_flips_per_s_max"],
+                        "reaction (frames, median)": u["reaction_frames_median"],
+                        "cross-sensor (%)": ev["cross_sensor_acc"],
+                        "ECE": ev["reliability"]["ece"],
+                        "real open palms read open": None if real is None else
+                        f"{real['read_open']}/{real['hand_frames']}"})
+        rows.append(row)
+    return pd.DataFrame(rows)

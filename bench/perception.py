@@ -1,0 +1,146 @@
+"""Perception benchmark: how the deployed hand-state models hold where they are used.
+
+For the CNN and the LRCN of the default run (``dataset/derived/models``), measured side by
+side in one run on the same rendered frames (``pipeline.classify.generalise``, profile
+section ``classifier.generalisation``):
+
+- ``unseen_people_task_pose_acc_mean`` / ``_min``: per-frame accuracy (%) on the simulated
+  cohort's people (never in the hand dataset) recording grab cycles in the task region, mean
+  and worst person (``worst_person``);
+- ``hold_flips_per_s_max``: gripper command changes per second while the hand is held still,
+  after the teleop gripper's hysteresis and debounce, worst person;
+- ``gripper_reaction_frames_median``: frames from the true closure crossing 0.5 to the
+  command, median over every transition;
+- ``cross_sensor_acc``: accuracy (%) on the same kind of people rendered through the other
+  sensor profiles (structured light Kinect v1 / Xtion, active stereo), mean over profiles;
+- ``ece``: expected calibration error of P(closed) on the unseen people (10 bins);
+- ``real_open_palms_open_fraction``: real SR305 open palms read as open (of the 18 frames
+  that show a hand);
+- ``deployed_cv_accuracy``: the deployed recipe (configuration, epochs, augmentation of
+  ``classifier.deploy``) trained and tested on the paper's 2 episode folds (%, mean);
+
+and from the simulated cohort (``dataset/derived/simulated``):
+``sim_failed_attempt_fraction`` (attempts that did not succeed, over all attempts), with
+``sim_failed_attempts`` / ``sim_attempts``, and whether the cohort used per-user hand
+calibration.
+
+Writes ``bench/results/perception.json``: ``{"cnn": {...}, "lrcn": {...}, ...}``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from pipeline.atomic import write_json
+from pipeline.classify.data import load_hands
+from pipeline.classify.deploy import deploy_section, resolve, train_deployed
+from pipeline.classify.generalise import (
+    GeneralisationConfig,
+    evaluate_model,
+    render_sets,
+    summary_row,
+)
+from pipeline.classify.modelfile import load_model, read_meta
+from pipeline.classify.models import config_from_dict
+from pipeline.classify.realpalms import read_real_palms, score_real_palms
+from pipeline.profiles import profile_section
+from pipeline.teleop.config import load_config as teleop_config
+
+
+def sim_failures(sim: Path) -> dict[str, Any]:
+    """Failed attempts of the simulated cohort (records/<id>.json ``trials``)."""
+    records = sorted((sim / "records").glob("*.json"))
+    outcomes = [t["outcome"] for p in records for t in json.loads(p.read_text())["trials"]]
+    cohort = json.loads((sim / "cohort.json").read_text()) if (sim / "cohort.json").is_file() \
+        else {}
+    failed = sum(o != "success" for o in outcomes)
+    return {"sim_failed_attempt_fraction": failed / max(len(outcomes), 1),
+            "sim_failed_attempts": failed, "sim_attempts": len(outcomes),
+            "sim_hand_calibration": bool(cohort.get("config", {}).get("hand_calibration",
+                                                                       False))}
+
+
+def _cv_job(args: tuple) -> float:
+    cfg, train, aug, data, seed, fold = args
+    _, rec = train_deployed(cfg, train, aug, data, seed, protocol="episode", fold=fold)
+    return rec["metrics"]["accuracy"]
+
+
+def deployed_cv(profile: str, models: Path, hands: Path) -> dict[str, float]:
+    """Cross-validated accuracy (paper's episode folds) of each deployed model's recipe."""
+    from pipeline.classify.augment import profile_augment
+
+    section = deploy_section(profile) or {}
+    aug = profile_augment(profile_section(profile, "classifier").get("augment")) \
+        if section.get("augment", True) else None
+    data = load_hands(hands)
+    seed = int(profile_section(profile, "classifier").get("seed", 0))
+    tasks, fams = [], []
+    for fam in ("cnn", "lrcn"):
+        path = models / f"{fam}.json"
+        if fam not in section or not path.is_file():
+            continue
+        cfg = config_from_dict(read_meta(path)["config"])
+        _, train, _ = resolve(section, fam, cfg)
+        for fold in (0, 1):
+            tasks.append((cfg, train, aug, data, seed, fold))
+            fams.append(fam)
+    with ProcessPoolExecutor(max_workers=2) as pool:
+        accs = list(pool.map(_cv_job, tasks))
+    return {f: float(np.mean([a for g, a in zip(fams, accs, strict=True) if g == f]))
+            for f in set(fams)}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--models", type=Path, default=Path("dataset/derived/models"))
+    ap.add_argument("--hands", type=Path, default=Path("dataset/derived/hands"))
+    ap.add_argument("--simulated", type=Path, default=Path("dataset/derived/simulated"))
+    ap.add_argument("--profile", default="quick")
+    ap.add_argument("--no-cv", action="store_true", help="skip deployed_cv_accuracy")
+    ap.add_argument("--out", type=Path, default=Path("bench/results/perception.json"))
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    t0 = time.perf_counter()
+    cfg = GeneralisationConfig.from_dict(
+        profile_section(args.profile, "classifier").get("generalisation") or {})
+    tcfg = teleop_config(args.profile)
+    sim_seed = int(profile_section(args.profile, "simulate").get("seed", 0))
+    sets = render_sets(cfg, sim_seed, tcfg.crop)
+    palms = read_real_palms()
+    out: dict[str, Any] = {"profile": args.profile, "gripper": tcfg.gripper.to_dict(),
+                           "generalisation": cfg.__dict__ | {"sensors": list(cfg.sensors)}}
+    cv = {} if args.no_cv else deployed_cv(args.profile, args.models, args.hands)
+    for fam in ("cnn", "lrcn"):
+        path = args.models / f"{fam}.safetensors"
+        if not path.is_file():
+            continue
+        model = load_model(path)
+        ev = evaluate_model(model, sets, cfg, tcfg.gripper)
+        real = score_real_palms(model, palms, tcfg.crop) if palms is not None else None
+        row = summary_row(fam, ev, real)
+        row.pop("model")
+        row["cross_sensor_by_profile"] = {s: v["acc_mean"] for s, v in ev["cross_sensor"].items()}
+        row["people"] = {p["person"]: p["accuracy"] for p in ev["unseen"]["people"]}
+        row["cid"] = model.config.cid
+        row["deployed"] = "deploy" in read_meta(path)
+        if fam in cv:
+            row["deployed_cv_accuracy"] = cv[fam]
+        out[fam] = row
+    if (args.simulated / "records").is_dir():
+        out.update(sim_failures(args.simulated))
+    out["seconds"] = round(time.perf_counter() - t0, 1)
+    write_json(args.out, out)
+    print(json.dumps({k: out[k] for k in out if k in ("cnn", "lrcn")}, indent=1, default=str))
+
+
+if __name__ == "__main__":
+    main()
