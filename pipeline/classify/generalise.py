@@ -45,8 +45,8 @@ CSV_COLUMNS: Final[tuple[str, ...]] = (
 class GeneralisationConfig:
     """Sizes of the protocol (profile ``classifier.generalisation``)."""
 
-    people: int = 8  # unseen people (the first of the simulated cohort)
-    frames: int = 450  # frames of grab cycles per person
+    people: int = 12  # unseen people (the first of the simulated cohort)
+    frames: int = 600  # frames of grab cycles per person (the cohort bank's)
     sensor_people: int = 4  # people rendered through each other sensor profile
     sensor_frames: int = 300
     train_sensor: str = "kinect_v2"  # the sensor profile of the training dataset

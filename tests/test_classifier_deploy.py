@@ -1,0 +1,71 @@
+"""The deployed models: trained after the grid on every window with augmentation, or skipped
+with --paper-exact (the grid's final models, the paper's method)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from _fixtures_classifier import make_hands, tiny_profile
+
+from pipeline.classify.deploy import PAPER_BEST, resolve
+from pipeline.classify.modelfile import load_model, read_meta
+from pipeline.classify.models import config_from_dict, weight_count
+from pipeline.cli import run_commands
+from pipeline.errors import UserError
+
+DEPLOY = {"augment": True,
+          "train": {"epochs": 2, "batch_size": 16, "lr": 0.003, "windows_per_epoch": None},
+          "cnn": {"config": {"kernels": [5], "filters": 3, "dense": [6, 0],
+                             "dropout": [0.0, 0.0]}},
+          "lrcn": {"config": "selected", "train": {"epochs": 1, "block": 4}}}
+AUGMENT = {"rotation_deg": 30.0, "scale": 0.1, "shift_px": 2.0, "morph_px": 1}
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    base = tmp_path_factory.mktemp("deploy")
+    hands = make_hands(base / "hands", people=3, frames=40)
+    prof = tiny_profile(base / "tiny.json", deploy=DEPLOY, augment=AUGMENT)
+    out = {}
+    for mode, extra in (("deployed", []), ("exact", ["--paper-exact"])):
+        argv = ["grid", "--profile", str(prof), "--hands", str(hands), "--scheduler", "inline",
+                "--work", str(base / mode / "work"), "--tables", str(base / mode / "tables"),
+                "--models", str(base / mode / "models"), "--no-progress", *extra]
+        assert run_commands("python -m pipeline", "", {"grid": "pipeline.classify.cli"},
+                            argv) == 0
+        out[mode] = base / mode
+    return out
+
+
+def test_deployed_models_are_trained_on_every_window_with_augmentation(run):
+    meta = read_meta(run["deployed"] / "models" / "cnn.json")
+    rec = meta["deploy"]
+    assert rec["protocol"] == "all" and rec["source"] == "profile"
+    assert rec["augment"]["rotation_deg"] == 30.0 and len(rec["train_loss"]) == 2
+    assert meta["config"]["filters"] == 3  # the deploy configuration, not the grid's (2)
+    grid_final = read_meta(run["exact"] / "models" / "cnn.json")
+    assert "deploy" not in grid_final and grid_final["config"]["filters"] == 2
+    lrcn = read_meta(run["deployed"] / "models" / "lrcn.json")
+    summary = json.loads((run["deployed"] / "tables" / "classifier_summary.json").read_text())
+    assert lrcn["deploy"]["source"] == "grid selection"
+    assert lrcn["deploy"]["cid"] == summary["selected"]["lrcn"]["cid"]
+    listed = json.loads((run["deployed"] / "tables" / "deployed_models.json").read_text())
+    assert set(listed["models"]) == {"cnn", "lrcn"}
+    load_model(run["deployed"] / "models" / "lrcn.safetensors")
+
+
+def test_paper_exact_keeps_the_tables(run):
+    for name in ("cnn_top10.csv", "lrcn_top10.csv"):
+        assert (run["deployed"] / "tables" / name).read_text() == \
+            (run["exact"] / "tables" / name).read_text()
+
+
+def test_paper_best_is_table_1_row_1_and_bad_choices_are_user_errors():
+    cfg, _, source = resolve({"cnn": {"config": "paper"}}, "cnn", None)
+    assert cfg.cid == "cnn_F5-5_S32_D120-80_P50-50" and source == "paper's best"
+    assert weight_count(config_from_dict(PAPER_BEST["lrcn"])) == 2_189_982
+    with pytest.raises(UserError):
+        resolve({"cnn": {"config": "best"}}, "cnn", None)
+    with pytest.raises(UserError):
+        resolve({"lrcn": {}}, "lrcn", None)
