@@ -24,7 +24,7 @@ def test_default_shape_is_the_original_hand():
 
 
 def test_drawn_factors_lie_in_their_ranges():
-    cfg = DomainConfig(sensors={"kinect_v2": 1.0, "stereo": 1.0})
+    cfg = DomainConfig(sensors={"kinect_v2": 1.0, "stereo": 1.0}, appearance_p=1.0)
     people = sample_people(5, seed=0)
     doms = [draw_domain(p, e, cfg) for p in people for e in range(6)]
     d = np.array([x.person.distance_m for x in doms])
@@ -36,6 +36,10 @@ def test_drawn_factors_lie_in_their_ranges():
                for p, x in zip(np.repeat(people, 6), doms, strict=True))
     # deterministic per (person, episode)
     assert draw_domain(people[0], 2, cfg) == draw_domain(people[0], 2, cfg)
+    # without appearance randomisation: the upright default hand, the rest still drawn
+    plain = [draw_domain(p, e, DomainConfig(appearance_p=0.0)) for p in people for e in range(3)]
+    assert all(x.shape.spin == 0 and x.shape.curl == (0.0,) * 4 and x.roll == 0 for x in plain)
+    assert np.ptp([x.person.distance_m for x in plain]) > 1.0
 
 
 def test_unknown_keys_and_sensors_are_user_errors():
@@ -68,7 +72,7 @@ def test_in_plane_rotation_turns_the_fingers_in_the_image():
 
 def test_labels_follow_the_rendered_mean_finger_closure():
     person = sample_people(2, seed=3)[1]
-    cfg = SynthConfig(domain={"curl_p": 1.0, "curl_max": 0.4})
+    cfg = SynthConfig(domain={"curl_p": 1.0, "curl_max": 0.4, "appearance_p": 1.0})
     ep, closure = generate_episode(person, 0, cfg, n_frames=90)
     np.testing.assert_array_equal(ep.labels, closure > 0.5)
     assert ep.meta.extra["sensor"] == "kinect_v2" and "spin_deg" in ep.meta.extra

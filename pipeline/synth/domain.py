@@ -32,21 +32,24 @@ class DomainConfig:
     enabled: bool = True
     distance_m: tuple[float, float] = (0.8, 3.5)  # camera -> body, per episode, uniform
     teleop_pose_p: float = 0.5  # share of grab/release points in the teleoperation region
+    appearance_p: float = 0.5  # share of episodes whose hand appearance (rotation, palm,
+    # flexion, fingers, thumb, object, residual closure, sleeve) is randomised; the others
+    # keep the upright default hand (distance, sizes, arm positions, sensor: always drawn)
     spin_deg: float = 90.0  # in-plane hand rotation, episode base uniform +- this
     spin_wobble_deg: float = 12.0  # OU wobble of the rotation within an episode (std)
-    palm: tuple[float, float, float] = (0.55, 0.25, 0.2)  # P(towards, sideways, away)
-    flexion_deg: tuple[float, float] = (-35.0, 45.0)  # wrist flexion, episode base, uniform
-    spread: tuple[float, float] = (0.0, 1.8)  # finger abduction factor (together .. spread)
-    curl_max: float = 0.4  # partial curl of each finger when open, uniform 0 .. this
-    curl_p: float = 0.5  # chance that an episode's open hand has partial curls
-    thumb_deg: tuple[float, float] = (10.0, 75.0)  # open thumb angle (tucked .. out)
+    palm: tuple[float, float, float] = (0.7, 0.2, 0.1)  # P(towards, sideways, away)
+    flexion_deg: tuple[float, float] = (-30.0, 40.0)  # wrist flexion, episode base, uniform
+    spread: tuple[float, float] = (0.3, 1.6)  # finger abduction factor (together .. spread)
+    curl_max: float = 0.3  # partial curl of each finger when open, uniform 0 .. this
+    curl_p: float = 0.3  # chance that an episode's open hand has partial curls
+    thumb_deg: tuple[float, float] = (20.0, 70.0)  # open thumb angle (tucked .. out)
     hand_scale: tuple[float, float] = (0.85, 1.18)  # hand length & width factor
     finger_scale: tuple[float, float] = (0.88, 1.12)  # finger length factor
-    forearm_scale: tuple[float, float] = (0.85, 1.7)  # forearm radius (bare arm .. sleeves)
-    object_p: float = 0.35  # chance that a grab closes around an object
+    forearm_scale: tuple[float, float] = (0.85, 1.5)  # forearm radius (bare arm .. sleeves)
+    object_p: float = 0.25  # chance that a grab closes around an object
     object_radius_m: tuple[float, float] = (0.015, 0.035)  # held cylinder radius
-    grip_closure: tuple[float, float] = (0.62, 0.9)  # closure of a hand around an object
-    open_closure: tuple[float, float] = (0.0, 0.3)  # residual closure of an open hand
+    grip_closure: tuple[float, float] = (0.7, 0.95)  # closure of a hand around an object
+    open_closure: tuple[float, float] = (0.0, 0.15)  # residual closure of an open hand
     sensors: dict[str, float] | None = None  # sensor profile -> weight (None: kinect_v2)
 
     @classmethod
@@ -108,6 +111,7 @@ def draw_domain(person: Person, episode_index: int, cfg: DomainConfig) -> Episod
                              np.deg2rad(rng.normal(5, 6)), 0.0, 0.0, 0.0, 0.0, (1.0, 1.0),
                              0.0, "kinect_v2")
     u = lambda r: float(rng.uniform(*r))  # noqa: E731
+    appearance = rng.random() < cfg.appearance_p
     hs, fs = u(cfg.hand_scale), u(cfg.finger_scale)
     p = replace(person, distance_m=u(cfg.distance_m), hand_length_m=person.hand_length_m * hs,
                 hand_width_m=person.hand_width_m * hs * float(rng.uniform(0.94, 1.06)))
@@ -118,13 +122,19 @@ def draw_domain(person: Person, episode_index: int, cfg: DomainConfig) -> Episod
                       forearm_scale=u(cfg.forearm_scale))
     facing = rng.choice(3, p=np.asarray(cfg.palm) / np.sum(cfg.palm))
     roll = [0.0, np.pi / 2 * rng.choice([-1.0, 1.0]), np.pi][facing] + np.deg2rad(rng.normal(0, 10))
+    flexion, radius, open_c = np.deg2rad(u(cfg.flexion_deg)), u(cfg.object_radius_m), \
+        u(cfg.open_closure)
     sensors = cfg.sensors or {"kinect_v2": 1.0}
     names = sorted(sensors)
     w = np.array([sensors[n] for n in names], dtype=float)
     sensor = names[int(rng.choice(len(names), p=w / w.sum()))]
-    return EpisodeDomain(p, shape, float(roll), np.deg2rad(u(cfg.flexion_deg)),
-                         np.deg2rad(cfg.spin_wobble_deg), cfg.teleop_pose_p, cfg.object_p,
-                         u(cfg.object_radius_m), cfg.grip_closure, u(cfg.open_closure), sensor)
+    if not appearance:  # the upright default hand (the factors above are drawn regardless,
+        # so an episode's other draws do not depend on this choice)
+        return EpisodeDomain(p, HandShape(finger_scale=fs), 0.0, 0.0, 0.0, cfg.teleop_pose_p,
+                             0.0, 0.0, (1.0, 1.0), 0.0, sensor)
+    return EpisodeDomain(p, shape, float(roll), flexion, np.deg2rad(cfg.spin_wobble_deg),
+                         cfg.teleop_pose_p, cfg.object_p, radius, cfg.grip_closure, open_c,
+                         sensor)
 
 
 def teleop_points(person: Person) -> np.ndarray:
