@@ -66,6 +66,6 @@ def real_palms_figure(result: dict[str, Any], frames: list[Any], crop_cfg: Any,
             lines.append(f"{fam}: {'-' if v is None else f'{v:.2f}'}")
         ax.set_title("\n".join(lines), fontsize=6)
     fig.suptitle("Real open palms (RealSense SR305), P(closed) of the deployed models",
-                 fontsize=9)
+                 fontsize=9, y=1.03)
     _save(fig, path)
     plt.close(fig)
