@@ -1,17 +1,17 @@
 """Per-user hand calibration: the classifier's decision threshold recalibrated to the user.
 
 During calibration the user is prompted to hold the hand open and closed at three keyposes
-(``pipeline.mapping.calibsynth.HAND_PROMPTS``; on disk a kind ``hands`` episode whose
+(``pipeline.mapping.calibsynth.HAND_PROMPT_KEYPOSES``; on disk a kind ``hands`` episode whose
 ``/hand_state/label`` is the *prompted* state, docs/episode-format.md). The trained
 classifier reads those frames; the frames at least ``SETTLE_S`` after each prompt's onset
 (the user has reacted and finished the transition) give P(closed) of this user's open and
 closed hand. The per-user threshold ``tau`` is where a Platt recalibration of P(closed)
 fitted to them crosses 0.5 (:func:`fit_threshold`), bounded to [``TAU_MIN``, ``TAU_MAX``].
 
-Why a threshold and not fine-tuning the last layer: with ~100 prompted frames per state a
-fine-tuned layer overfits the three keyposes, while the threshold has one degree of freedom
-and corrects what is actually user-specific here (one person's open hand read at P(closed)
-0.3-0.6 because of hand size or posture); the comparison is in docs/classifier.md.
+Why a threshold and not fine-tuning the last layer: the prompted frames come from three
+keyposes only, so a threshold (one degree of freedom per user and model) is what they can
+support without learning those poses; the measured effect is the simulated cohort's failed
+attempts with and without it (docs/classifier.md). Fine-tuning was not compared.
 
 The gripper's hysteresis band moves with it: ``close_above = tau + (close_above - 0.5)``,
 ``open_below = tau - (0.5 - open_below)`` (:func:`gripper_for`). The calibration is stored
