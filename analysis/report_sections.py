@@ -502,6 +502,18 @@ def classifier_section(inp: Inputs) -> Section:
                                 "on the crop's hand-pixel fraction fitted on the training fold"))
     else:
         sec.blocks.append(missing(CLF_SUMMARY.title, CLF_SUMMARY.hint()))
+    from pipeline.classify.generalise import comparison_table
+
+    gen = comparison_table(summary, load_json(inp.reports / "tables" / "generalisation.json"))
+    if gen is not None:  # the generalisation protocol beside the paper's (docs/classifier.md)
+        sec.blocks.append(table(gen, "CNN vs LRCN vs baseline: paper protocol and generalisation",
+                                "reports/tables/generalisation.json; unseen simulated people in "
+                                "teleoperation poses, other sensor profiles, real SR305 palms"))
+        for png, title in (("classifier_reliability.png", "Reliability of P(closed)"),
+                           ("real_open_palms.png", "Real open palms (SR305) with P(closed)")):
+            if (inp.reports / "figures" / png).is_file():
+                sec.blocks.append(figure(inp.reports / "figures" / png, title,
+                                         f"reports/figures/{png}"))
     for art in CLASSIFIER_TABLES:
         sec.blocks.extend(artifact_blocks(inp.reports, art))
     return sec

@@ -4,8 +4,12 @@ CLF_HANDS := $(HANDS)
 CLF_TABLES := $(REPORTS)/tables
 CLF_MODELS := $(DERIVED)/models
 CLF_OUT := $(addprefix $(CLF_TABLES)/,cnn_top10.csv cnn_top10.md lrcn_top10.csv lrcn_top10.md \
-  lrcn_seqlen.csv lrcn_seqlen.md cnn_grid.csv lrcn_grid.csv classifier_summary.json) \
+  lrcn_seqlen.csv lrcn_seqlen.md cnn_grid.csv lrcn_grid.csv classifier_summary.json \
+  deployed_models.json generalisation.json generalisation.csv) \
   $(addprefix $(CLF_MODELS)/,cnn.safetensors cnn.json lrcn.safetensors lrcn.json)
+# (with a classifier.generalisation section the grid also draws
+# reports/figures/classifier_reliability.png, and real_open_palms.png when the real SR305
+# palms of ../shared/data/real are present: optional, so not declared targets)
 CLF_RRD := $(REPORTS)/rrd/classifier.rrd
 
 # One search writes every table and both models (grouped target). Finished cells are kept in
@@ -30,3 +34,11 @@ classifier-rerun: $(CLF_RRD) ## Rerun log of the best LRCN's P(closed) vs label 
 
 ALL_TARGETS += $(CLF_OUT) $(CLF_RRD)
 BENCH_TARGETS += bench/results/classifier.json
+
+# Perception benchmark (docs/classifier.md): the deployed models on unseen people, other
+# sensors, real SR305 palms; failed attempts of the simulated cohort.
+bench/results/perception.json: $(BENCH_PERCEPTION_SRC) $(PROFILE_FILE) $(CLF_OUT) \
+    $(DERIVED)/simulated/cohort.json | $(INSTALLED)
+	$(PY) bench/perception.py --profile "$$PROFILE" --models $(CLF_MODELS) --hands $(CLF_HANDS) \
+	  --simulated $(DERIVED)/simulated --out $@
+BENCH_TARGETS += bench/results/perception.json

@@ -28,9 +28,10 @@ endif
 MAPPING_ON := $(if $(strip $(CALIB_INPUTS)),1)
 
 # Every session given is calibrated; a rejected participant is recorded in qa.csv, not an
-# error of the build. index.json lists exactly this run's maps.
+# error of the build. index.json lists exactly this run's maps. The deployed classifiers are
+# adapted to each user's hand prompts (maps/<id>.hand.json), so they are inputs too.
 $(MAPS)/index.json $(MAPPING_OUT)/qa.csv &: $(CALIB_INPUTS) $(CALIBRATE_SRC) $(PROFILE_FILE) \
-    | $(INSTALLED)
+    $(CLF_MODELS)/lrcn.safetensors $(CLF_MODELS)/cnn.safetensors | $(INSTALLED)
 	$(file >$(DERIVED)/.calibration-files,$(subst $(space),$(newline),$(strip $(CALIB_ARGS))))
 	xargs -d '\n' -a $(DERIVED)/.calibration-files $(PY) -m pipeline calibrate --maps $(MAPS) \
 	  --reports $(MAPPING_OUT) --profile "$$PROFILE" --rrd-dir $(REPORTS)/rrd --exit-zero

@@ -15,14 +15,17 @@ from pathlib import Path
 from pipeline.errors import UserError
 
 
-def previous_files(out: Path, manifest: str, list_key: str) -> set[str]:
-    """Names of the ``*.mcap`` files in ``out``, after checking its manifest lists them all."""
+def previous_files(out: Path, manifest: str, list_key: str | tuple[str, ...]) -> set[str]:
+    """Names of the ``*.mcap`` files in ``out``, after checking its manifest lists them all
+    (under ``list_key``, or any of several keys; a key the manifest lacks lists nothing)."""
     present = {p.name for p in out.glob("*.mcap")}
     listed: set[str] = set()
     path = out / manifest
     if path.is_file():
         try:
-            listed = {str(e["file"]) for e in json.loads(path.read_text())[list_key]}
+            doc = json.loads(path.read_text())
+            keys = (list_key,) if isinstance(list_key, str) else list_key
+            listed = {str(e["file"]) for k in keys for e in doc.get(k, [])}
         except (ValueError, KeyError, TypeError):
             raise UserError(f"{path}: unreadable manifest; remove the folder {out} or choose "
                             "another --out") from None

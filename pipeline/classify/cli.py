@@ -59,6 +59,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "settings; off by default: not measured to keep accuracy)")
     p.add_argument("--threads", type=int, default=1,
                    help="torch threads per cell (default 1: workers, not threads, scale)")
+    p.add_argument("--paper-exact", action="store_true",
+                   help="keep the grid's final models trained exactly as the paper's method "
+                        "(skip the deployed models' budget and augmentation, classifier.deploy)")
 
 
 def _list(prof, families: tuple[str, ...]) -> None:
@@ -151,5 +154,10 @@ def run(args: argparse.Namespace) -> int:
         if entry.get("sdk_hand_state"):
             parts.append(f"Kinect SDK hand state {entry['sdk_hand_state']['accuracy']:.2f}%")
         print(f"{p}: " + ", ".join(parts))
+    if set(families) == set(prof.grids):
+        from pipeline.classify.deployed import deploy_cli_step, generalisation_cli_step
+        if not args.paper_exact:
+            deploy_cli_step(args.profile, data, args.models, args.tables, summary, prof.seed)
+        generalisation_cli_step(args.profile, data, args.models, args.tables)
     print(f"tables in {args.tables}, models in {args.models}")
     return 0

@@ -79,7 +79,8 @@ def load_classifier_profile(name: str) -> ClassifierProfile:
     """Read and check the ``classifier`` section of profile ``name``."""
     sec = profile_section(name, "classifier")
     known = {"seed", "protocols", "test_n", "train", "cnn", "lrcn", "seqlen", "top", "search",
-             "finding_seeds"}
+             "finding_seeds", "augment", "deploy",
+             "generalisation"}  # the last three: pipeline.classify.deployed and .generalise
     unknown = set(sec) - known
     if unknown:
         raise UserError(f"profile {name!r} classifier: unknown keys {sorted(unknown)}")

@@ -24,6 +24,7 @@ model and each batch; ``amp`` runs the forward pass in bfloat16 autocast on CUDA
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, fields
 from typing import Any
 
@@ -157,15 +158,41 @@ def _batches(n_windows: int, cfg: TrainConfig, rng: np.random.Generator) -> list
     return [order[i:i + cfg.batch_size] for i in range(0, len(order), cfg.batch_size)]
 
 
-def fit(model: CNN | LRCN, data: WindowSet, cfg: TrainConfig, seed: int, *,
-        device: str | torch.device | None = None, channels_last: bool = False,
-        max_batches: int | None = None) -> dict[str, Any]:
+#: augmentation hook: (crops (M, 50, 50) uint8, group (M,) int, rng) -> augmented crops;
+#: crops of one group (a window, or a block of overlapping windows) share one transform
+Augment = Callable[[np.ndarray, np.ndarray, np.random.Generator], np.ndarray]
+
+
+def _forward_augmented(model: CNN | LRCN, frames: np.ndarray, rows: np.ndarray, share: bool,
+                       augment: Augment, rng: np.random.Generator,
+                       channels_last: bool = False) -> torch.Tensor:
+    """Like :func:`forward_rows`, on crops augmented once per window (or per shared block)."""
+    if isinstance(model, CNN):
+        rows = rows[:, -1:]
+    b, n = rows.shape
+    device = next(model.parameters()).device
+    if share:  # windows of one block end at consecutive rows and share their frames
+        group = np.concatenate([[0], np.cumsum(np.diff(rows[:, -1]) != 1)])
+    else:
+        group = np.arange(b)
+    keys = group[:, None] * len(frames) + rows
+    uniq, inv = np.unique(keys, return_inverse=True)
+    crops = augment(np.asarray(frames[uniq % len(frames)]), uniq // len(frames), rng)
+    z = model.per_frame(_to_tensor(np.ascontiguousarray(crops), device, channels_last))
+    return model.from_per_frame(z[torch.from_numpy(inv.reshape(b, n)).to(device)])
+
+
+def fit(model: CNN | LRCN, data: WindowSet, cfg: TrainConfig, seed: int,
+        augment: Augment | None = None, *, device: str | torch.device | None = None,
+        channels_last: bool = False, max_batches: int | None = None) -> dict[str, Any]:
     """Train ``model`` in place on ``data``; returns the per-epoch training loss and timings.
 
     ``seed`` drives the batch order; the caller seeds torch (initial weights, dropout masks).
+    ``augment`` (default none: the paper's method) transforms each batch's crops.
     device: where to train (None: where the model is; "auto" picks CUDA when present).
     max_batches: stop each epoch after this many batches (benchmarks time a fixed fraction).
     """
+    aug_rng = np.random.default_rng([seed, 0xA06])
     if len(data) == 0:
         raise UserError("training fold has no labelled windows")
     dev = next(model.parameters()).device if device is None else resolve_device(device)
@@ -184,8 +211,12 @@ def fit(model: CNN | LRCN, data: WindowSet, cfg: TrainConfig, seed: int, *,
         batches = _batches(len(data), cfg, rng)
         for idx in batches[:max_batches]:
             with _autocast(dev, cfg.amp):
-                logits = forward_rows(model, data.frames, data.rows[idx], share=cfg.block > 1,
-                                      channels_last=channels_last)
+                if augment is None:
+                    logits = forward_rows(model, data.frames, data.rows[idx],
+                                          share=cfg.block > 1, channels_last=channels_last)
+                else:
+                    logits = _forward_augmented(model, data.frames, data.rows[idx],
+                                                cfg.block > 1, augment, aug_rng, channels_last)
             loss = loss_fn(logits.float(), labels[torch.from_numpy(idx).to(dev)])
             opt.zero_grad(set_to_none=True)
             loss.backward()

@@ -146,6 +146,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--profile", default="quick", help="profile name or .json")
     p.add_argument("--kernel", default=None, help="TPS kernel r | r2logr (default: profile)")
     p.add_argument("--smoothing", type=float, default=None, help="TPS lambda (default: profile)")
+    p.add_argument("--classifier", type=Path, action="append", default=None, metavar="MODEL",
+                   help="hand-state model(s) to calibrate to each user's hand prompts "
+                        "(repeatable; default: dataset/derived/models/{lrcn,cnn} if present)")
     p.add_argument("--exit-zero", action="store_true",
                    help="exit 0 even when a participant has no accepted calibration")
 
@@ -191,8 +194,14 @@ def write_calibration(args: argparse.Namespace
     else:
         if not args.sessions:
             raise UserError("no calibration sessions given (or use --keyposes CSV)")
+        from pipeline.classify.adapt import is_hand_prompts
+
         by_pid: dict[str, list[CalibrationSession]] = defaultdict(list)
-        for path in _session_paths(args.sessions):
+        paths = _session_paths(args.sessions)
+        hand_paths = [p for p in paths if is_hand_prompts(p)]  # open/closed hand prompts
+        for path in paths:
+            if path in hand_paths:
+                continue
             s = read_session(path, cfg)
             by_pid[s.participant].append(s)
         maps, records = {}, {}
@@ -205,6 +214,11 @@ def write_calibration(args: argparse.Namespace
     for pid, pm in maps.items():
         save_map(args.maps / f"{pid}.json", pm)
     _update_index(args.maps, maps)
+    if args.keyposes is None:
+        from pipeline.classify.adapt import hand_calibration_step
+
+        hand_calibration_step(hand_paths, args.maps, sorted(maps), args.classifier,
+                              args.profile)
     unfit = sorted(set(records) - set(maps))
     rejected = sorted(pid for pid, pm in maps.items() if not pm.qa_accepted)
     n_att = sum(len(r) for r in records.values())
