@@ -55,6 +55,7 @@ def test_prompt_mask_skips_the_reaction_after_each_prompt():
 def test_gripper_band_moves_with_the_threshold():
     g = gripper_for(GripperConfig(close_above=0.6, open_below=0.4), 0.7)
     assert g.close_above == pytest.approx(0.8) and g.open_below == pytest.approx(0.6)
+    assert g.decision_threshold == pytest.approx(0.7)
     assert g.debounce_frames == 3
 
 

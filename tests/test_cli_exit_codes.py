@@ -86,5 +86,6 @@ def test_calibrate_index_lists_exactly_this_runs_maps(tmp_path):
     assert r.returncode == 0, r.stderr
     second = json.loads((maps / "index.json").read_text())["maps"]
     assert sorted(second) == sorted(first)[:1]
-    assert sorted(p.stem for p in maps.glob("*.json") if p.name != "index.json") == \
-        sorted(second)
+    assert sorted(p.stem for p in maps.glob("*.json") if p.name != "index.json"
+                  and not p.name.endswith(".hand.json")) == sorted(second)
+    assert {p.name.split(".")[0] for p in maps.glob("*.hand.json")} <= set(second)

@@ -117,10 +117,13 @@ def calibrate_from_probs(participant: str, p: np.ndarray, prompt: np.ndarray, fp
 
 
 def gripper_for(gripper: Any, threshold: float) -> Any:
-    """The teleop gripper configuration with its hysteresis band centred on ``threshold``."""
-    shift = float(threshold) - 0.5
-    return replace(gripper, close_above=float(np.clip(gripper.close_above + shift, 0.0, 1.0)),
-                   open_below=float(np.clip(gripper.open_below + shift, 0.0, 1.0)))
+    """The teleop gripper configuration with its hysteresis band and its decision threshold
+    (``GripperConfig.decision_threshold``) moved to the user's ``threshold``."""
+    shift = float(threshold) - gripper.decision_threshold
+    close = float(np.clip(gripper.close_above + shift, 0.0, 1.0))
+    open_ = float(np.clip(gripper.open_below + shift, 0.0, 1.0))
+    return replace(gripper, close_above=close, open_below=open_,
+                   decision_threshold=float(np.clip(threshold, open_, close)))
 
 
 def model_info(path: str | Path) -> dict[str, Any]:

@@ -255,6 +255,8 @@ def _update_index(folder: Path, maps: dict[str, PoseMap]) -> None:
             stale = folder / Path(str(entry.get("file", ""))).name
             if stale.suffix == ".json" and stale.name != "index.json":
                 stale.unlink(missing_ok=True)
+                # and its hand calibration (pipeline.classify.adapt.hand_path)
+                stale.with_name(f"{stale.stem}.hand.json").unlink(missing_ok=True)
 
 
 def _write_reports(args: argparse.Namespace, records: dict[str, list[dict[str, Any]]],

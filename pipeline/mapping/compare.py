@@ -221,8 +221,9 @@ def run(args: argparse.Namespace) -> int:
     cfg = load_config(args.profile)
     paths: list[Path] = []
     for p in args.maps:
-        paths += sorted(q for q in p.glob("*.json") if q.name != "index.json") \
-            if p.is_dir() else [p]
+        # a maps folder also holds index.json and each user's hand calibration <id>.hand.json
+        paths += sorted(q for q in p.glob("*.json") if q.name != "index.json"
+                        and not q.name.endswith(".hand.json")) if p.is_dir() else [p]
     if not paths:
         raise UserError(f"no map files in {', '.join(map(str, args.maps))}")
     maps = [load_map(p) for p in paths]
