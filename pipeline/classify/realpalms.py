@@ -13,14 +13,14 @@ covers the same metric square as on the Kinect v2.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Final
 
 import cv2
 import numpy as np
 
-from pipeline.kinect import KINECT_V2, Intrinsics
+from pipeline.kinect import Intrinsics
 
 REAL_DIR: Final[Path] = (Path(__file__).resolve().parents[2].parent / "shared" / "data"
                          / "real" / "lada-sr305-open-palms")
@@ -71,12 +71,12 @@ def nearest_blob_joint(depth_mm: np.ndarray, intr: Intrinsics) -> np.ndarray | N
 
 
 def real_crop(frame: RealFrame, crop_cfg: Any, intr: Intrinsics = SR305) -> Any:
-    """The :class:`pipeline.hands.Crop` of a real frame (K scaled by f / f_KinectV2)."""
+    """The :class:`pipeline.hands.Crop` of a real frame (``crop_hand`` scales K by
+    f / f_KinectV2 from ``intr``, :func:`pipeline.hands.focal_scale`)."""
     from pipeline.hands import CropConfig, crop_hand
     from pipeline.kinect import N_JOINTS
 
     cfg = crop_cfg if crop_cfg is not None else CropConfig()
-    cfg = replace(cfg, k=cfg.k * intr.fx / KINECT_V2.fx)
     joints = np.full((N_JOINTS, 3), np.nan)
     j = nearest_blob_joint(frame.depth_mm, intr)
     if j is not None:

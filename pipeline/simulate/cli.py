@@ -219,7 +219,7 @@ def _trial(args: argparse.Namespace) -> int:
     tcfg = teleop_config(args.profile)
     rng = attempt_rng(cfg, sp, MAPPINGS.index(mapping_arg), task.number, args.attempt)
     if cfg.hand_source == "classifier":
-        bank = record_bank(sp, _model(res.classifier, tcfg), cfg.bank_frames, cfg.seed,
+        bank = record_bank(sp, _model(str(res.classifier), tcfg), cfg.bank_frames, cfg.seed,
                            tcfg.crop)
         hands: Any = ReplayHandState(bank, rng)
     else:

@@ -129,7 +129,7 @@ def _hand_calibration(sp: SimParticipant, res: Resources, tcfg: Any) -> tuple[An
 
     crops, valid, prompt = hand_prompt_crops(sp, load_config(res.mapping_profile), tcfg.crop)
     p = classify_bank(BankCrops(np.zeros(len(crops)), np.zeros(len(crops)), crops, valid),
-                      _model(str(res.classifier)))
+                      _model(str(res.classifier), tcfg))
     hc = calibrate_from_probs(sp.pid, p, prompt, FPS, model_info(str(res.classifier)))
     if hc is None:
         return tcfg, None
@@ -168,7 +168,7 @@ def run_participant(index: int, sp: SimParticipant, res: Resources,
     if cfg.hand_source == "classifier":
         if res.classifier is None:
             raise UserError("simulate: hand_source 'classifier' needs a classifier model")
-        bank = record_bank(sp, _model(res.classifier, tcfg), cfg.bank_frames, cfg.seed,
+        bank = record_bank(sp, _model(str(res.classifier), tcfg), cfg.bank_frames, cfg.seed,
                            tcfg.crop)
         tcfg, hand_cal = _hand_calibration(sp, res, tcfg) if cfg.hand_calibration \
             else (tcfg, None)
