@@ -91,8 +91,11 @@ notices: ## Say which stages this run skips, and why
 
 all: $(INSTALLED) $(ALL_TARGETS) notices ## Run every stage on PROFILE (default quick)
 
+# The suite runs make itself: the variables exported to recipes (EPISODES, PROFILE, ...) must
+# not reach those nested runs as if a user had set them.
+TEST_UNSET := EPISODES PROFILE SEED ID FROM REPLACE FIRST_EPISODE_FILE
 test: $(INSTALLED) ## Install and run the test suite
-	$(PY) -m pytest
+	env $(addprefix -u ,$(TEST_UNSET)) $(PY) -m pytest
 
 bench: $(INSTALLED) $(BENCH_TARGETS) ## Run the benchmarks (figures in bench/results/*.json)
 
