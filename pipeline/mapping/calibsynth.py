@@ -276,44 +276,25 @@ def hand_prompt_crops(participant: Any, cfg: MappingConfig, crop_cfg: Any = None
                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Crops (T, 50, 50), valid (T,), prompt (T,) of a simulated participant's hand prompts,
     rendered only in a window around the hand (as the simulation's hand bank)."""
-    from pipeline.hands import CropConfig, crop_hand
-    from pipeline.kinect import FPS, KINECT_V2
-    from pipeline.simulate.gripper import _window_intrinsics
-    from pipeline.synth.body import camera_from_room, pose_body
-    from pipeline.synth.render import (
-        SensorModel,
-        render_background,
-        sensor_depth_mm,
-        splat_capsules,
-    )
+    from pipeline.hands import CropConfig
+    from pipeline.kinect import FPS
+    from pipeline.simulate.gripper import render_crop, room_planes
+    from pipeline.synth.render import SensorModel
 
     person = participant.person
     rng = np.random.default_rng(np.random.SeedSequence([person.seed, 0xCA1B, 0x4A4D]))
     X = person_keyposes(person, rng, cfg.synth)
     hand, closure, prompt = hand_prompt_plan(person, X, cfg.mirror, rng, FPS)
     poses = _hand_prompt_poses(person, rng, hand, closure)
-    R, c0 = camera_from_room(person)
-    wall = person.distance_m + rng.uniform(0.9, 2.0)
-    planes = []
-    for normal, point in (((0.0, 0.0, 1.0), (0.0, 0.0, wall)), ((0.0, 1.0, 0.0), (0, 0, 0))):
-        nv = R @ np.array(normal)
-        planes.append((nv, float(nv @ (R @ (np.array(point, dtype=float) - c0)))))
+    planes = room_planes(person, rng)
     ccfg = crop_cfg if crop_cfg is not None else CropConfig()
     T = len(poses)
     crops = np.zeros((T, ccfg.size, ccfg.size), dtype=np.uint8)
     valid = np.zeros(T, dtype=bool)
     jit = _ou(rng, (T, 3), person.jitter_m, 3.0)
-    hj = JOINT["HandRight"]
+    sensor = SensorModel()
     for t, pose in enumerate(poses):
-        geom = pose_body(person, pose)
-        joints = geom.joints.copy()
-        joints[hj] += jit[t]
-        uv = KINECT_V2.project(joints[hj])
-        intr = _window_intrinsics(KINECT_V2, float(uv[0]), float(uv[1]))
-        depth, cos = render_background(intr, planes, [])
-        part = np.full(depth.shape, -1, dtype=np.int8)
-        splat_capsules(depth, cos, part, geom, intr)
-        crop = crop_hand(sensor_depth_mm(depth, cos, rng, SensorModel()), joints, intr, ccfg)
+        crop = render_crop(person, pose, jit[t], planes, rng, sensor, ccfg)
         crops[t], valid[t] = crop.image, crop.valid
     return crops, valid, prompt
 

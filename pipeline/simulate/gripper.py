@@ -256,6 +256,42 @@ def _window_intrinsics(intr: Intrinsics, u: float, v: float) -> Intrinsics:
     return Intrinsics(intr.fx, intr.fy, intr.cx - u0, intr.cy - v0, _WINDOW_PX, _WINDOW_PX)
 
 
+def room_planes(person: object, rng: np.random.Generator) -> list[tuple[np.ndarray, float]]:
+    """The back wall (0.9-2 m behind the person, one draw of ``rng``) and the floor, as
+    camera-frame planes (normal (3,), offset m) for ``render_background``."""
+    from pipeline.synth.body import camera_from_room
+
+    R, c0 = camera_from_room(person)
+    wall = person.distance_m + rng.uniform(0.9, 2.0)  # type: ignore[attr-defined]
+    planes = []
+    for normal, point in (((0.0, 0.0, 1.0), (0.0, 0.0, wall)), ((0.0, 1.0, 0.0), (0, 0, 0))):
+        nv = R @ np.array(normal)
+        planes.append((nv, float(nv @ (R @ (np.array(point, dtype=float) - c0)))))
+    return planes
+
+
+def render_crop(person: object, pose: object, jitter: np.ndarray,
+                planes: list[tuple[np.ndarray, float]], rng: np.random.Generator,
+                sensor: object, cfg: object) -> object:
+    """One frame: the body in ``pose``, rendered in a window around the hand (joint moved by
+    ``jitter`` (3,) m, as the tracker's), the sensor's noise, the hand crop
+    (:class:`pipeline.hands.Crop`)."""
+    from pipeline.hands import crop_hand
+    from pipeline.synth.body import pose_body
+    from pipeline.synth.render import render_background, sensor_depth_mm, splat_capsules
+
+    hand_j = JOINT["HandRight"]
+    geom = pose_body(person, pose)
+    joints = geom.joints.copy()
+    joints[hand_j] += jitter
+    uv = KINECT_V2.project(joints[hand_j])
+    intr = _window_intrinsics(KINECT_V2, float(uv[0]), float(uv[1]))
+    depth, cos = render_background(intr, planes, [])
+    part = np.full(depth.shape, -1, dtype=np.int8)
+    splat_capsules(depth, cos, part, geom, intr)
+    return crop_hand(sensor_depth_mm(depth, cos, rng, sensor), joints, intr, cfg)
+
+
 @dataclass
 class BankCrops:
     """A rendered, cropped bank before classification: closure (T,), phase (T,), crops
@@ -274,14 +310,9 @@ def render_bank(participant: object, frames: int, seed: int, crop_cfg: object | 
     The depth image is rendered only in a window around the hand (identical pixels to the
     full image there). sensor: a ``pipeline.synth.render.SensorModel`` (default Kinect v2).
     """
-    from pipeline.hands import CropConfig, crop_hand
-    from pipeline.synth.body import BodyPose, camera_from_room, pose_body
-    from pipeline.synth.render import (
-        SensorModel,
-        render_background,
-        sensor_depth_mm,
-        splat_capsules,
-    )
+    from pipeline.hands import CropConfig
+    from pipeline.synth.body import BodyPose
+    from pipeline.synth.render import SensorModel
 
     person = participant.person  # type: ignore[attr-defined]
     rng = np.random.default_rng(np.random.SeedSequence([person.seed, seed, 0xBA4C]))
@@ -292,30 +323,16 @@ def render_bank(participant: object, frames: int, seed: int, crop_cfg: object | 
     sway = np.stack([_ou(rng, n, s, 40.0) for s in (0.012, 0.004, 0.015)], -1)
     lean = 0.06 + _ou(rng, n, 0.03, 50.0)
     jit = np.stack([_ou(rng, n, person.jitter_m, 3.0) for _ in range(3)], -1)
-    R, c0 = camera_from_room(person)
-    wall = person.distance_m + rng.uniform(0.9, 2.0)
-    planes = []
-    for normal, point in (((0.0, 0.0, 1.0), (0.0, 0.0, wall)), ((0.0, 1.0, 0.0), (0, 0, 0))):
-        nv = R @ np.array(normal)
-        planes.append((nv, float(nv @ (R @ (np.array(point, dtype=float) - c0)))))
+    planes = room_planes(person, rng)
     sensor = sensor if sensor is not None else SensorModel()
     cfg = crop_cfg if crop_cfg is not None else CropConfig()
     crops = np.zeros((n, cfg.size, cfg.size), dtype=np.uint8)  # type: ignore[attr-defined]
     valid = np.zeros(n, dtype=bool)
-    hand_j = JOINT["HandRight"]
     for t in range(n):
         pose = BodyPose(hand_rs=hand[t], closure=float(closure[t]), wrist_roll=float(roll[t]),
                         wrist_pitch=float(pitch[t]), sway=sway[t], lean=float(lean[t]),
                         twist=float(-0.35 * hand[t, 0]))
-        geom = pose_body(person, pose)
-        joints = geom.joints.copy()
-        joints[hand_j] += jit[t]
-        uv = KINECT_V2.project(joints[hand_j])
-        intr = _window_intrinsics(KINECT_V2, float(uv[0]), float(uv[1]))
-        depth, cos = render_background(intr, planes, [])
-        part = np.full(depth.shape, -1, dtype=np.int8)
-        splat_capsules(depth, cos, part, geom, intr)
-        crop = crop_hand(sensor_depth_mm(depth, cos, rng, sensor), joints, intr, cfg)
+        crop = render_crop(person, pose, jit[t], planes, rng, sensor, cfg)
         crops[t], valid[t] = crop.image, crop.valid
     return BankCrops(closure, phase, crops, valid)
 

@@ -97,7 +97,33 @@ def _box_radial(cx: float, cy: float, hx: float, hy: float, ax: float,
     return rho, hx * abs(dx) / rho + hy * abs(dy) / rho
 
 
-class World:
+class WorldQueries:
+    """What the task judge asks of a world (rules or physics): needs ``gap`` (m), ``_s`` (the
+    cube side, m), ``cubes`` (name -> :class:`Cube`) and ``scene``."""
+
+    gap: float
+    _s: float
+    cubes: dict[str, Cube]
+    scene: Scene
+
+    @property
+    def closed(self) -> bool:
+        """Whether the gripper looks closed (fingers at or inside a cube's width)."""
+        return self.gap <= self._s + 1e-6
+
+    def cube_top(self, name: str) -> float:
+        return float(self.cubes[name].pos[2] + self._s / 2)
+
+    def supported_by(self, name: str) -> list[str]:
+        return [k for k, c in self.cubes.items() if c.support == f"cube:{name}"]
+
+    def in_region(self, name: str, region: str) -> bool:
+        c = self.cubes[name]
+        return c.support == "table" and bool(self.scene.regions[region].contains_xy(
+            c.pos[:2])[0])
+
+
+class World(WorldQueries):
     """Cubes, platform/hoop and gripper of one attempt (see the module docstring).
 
     mode: None (no platform on the table), "platform" (upright) or "hoop" (upside down);
@@ -126,23 +152,6 @@ class World:
         self._s = s
         self._ax, self._ay = (float(v) for v in scene.platform_xy)
         self._top = scene.platform_top_z
-
-    # ------------------------------------------------------------------ queries
-    @property
-    def closed(self) -> bool:
-        """Whether the gripper looks closed (fingers at or inside a cube's width)."""
-        return self.gap <= self._s + 1e-6
-
-    def cube_top(self, name: str) -> float:
-        return float(self.cubes[name].pos[2] + self._s / 2)
-
-    def supported_by(self, name: str) -> list[str]:
-        return [k for k, c in self.cubes.items() if c.support == f"cube:{name}"]
-
-    def in_region(self, name: str, region: str) -> bool:
-        c = self.cubes[name]
-        return c.support == "table" and bool(self.scene.regions[region].contains_xy(
-            c.pos[:2])[0])
 
     # ------------------------------------------------------------------ supports
     def _fingers_over(self, x: float, y: float, cx: float, cy: float, half: float) -> bool:

@@ -39,7 +39,14 @@ from pipeline.simulate.physics.config import MujocoConfig
 from pipeline.simulate.physics.gripper_2f85 import HALF_STROKE, PADS
 from pipeline.simulate.physics.mjcf import read_urdf, scene_xml
 from pipeline.simulate.scene import Scene
-from pipeline.simulate.world import CUBE_OUTSIDE, PLATFORM_DISPLACED, STROKE_M, Cube, Event
+from pipeline.simulate.world import (
+    CUBE_OUTSIDE,
+    PLATFORM_DISPLACED,
+    STROKE_M,
+    Cube,
+    Event,
+    WorldQueries,
+)
 
 _GRIPPER_GEOMS = ("gripper_body", "pad_left", "pad_right", "link_left", "link_right")
 
@@ -62,7 +69,7 @@ def _model(xml: str) -> mujoco.MjModel:
     return mujoco.MjModel.from_xml_string(xml)
 
 
-class PhysicsWorld:
+class PhysicsWorld(WorldQueries):
     """MuJoCo world of one attempt (see the module docstring).
 
     mode: None, "platform" or "hoop"; cubes: name -> (centre (3,), support) as for the rule
@@ -201,21 +208,6 @@ class PhysicsWorld:
     def gap(self) -> float:
         """Opening between the pads (m): 85 mm less both fingers' travel."""
         return float(STROKE_M - self.d.qpos[self._fq].sum())
-
-    @property
-    def closed(self) -> bool:
-        return self.gap <= self._s + 1e-6
-
-    def cube_top(self, name: str) -> float:
-        return float(self.cubes[name].pos[2] + self._s / 2)
-
-    def supported_by(self, name: str) -> list[str]:
-        return [k for k, c in self.cubes.items() if c.support == f"cube:{name}"]
-
-    def in_region(self, name: str, region: str) -> bool:
-        c = self.cubes[name]
-        return c.support == "table" and bool(self.scene.regions[region].contains_xy(
-            c.pos[:2])[0])
 
     def joints(self) -> np.ndarray:
         """Simulated arm joints (6,) rad."""
