@@ -22,7 +22,6 @@ solver, as in :func:`analysis.stats.power_analysis`).
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import math
 from pathlib import Path
@@ -228,19 +227,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from pipeline.simulate.config import load_config
+    from pipeline.simulate.config import load_config, read_cohort_record
 
-    cohort_path = args.cohort / "cohort.json"
-    if not cohort_path.is_file():
-        raise UserError(f"{cohort_path}: no simulated cohort (run `python -m pipeline simulate "
-                        "cohort` first)")
-    cohort = json.loads(cohort_path.read_text(encoding="utf-8"))
-    cfg = load_config(args.profile)
-    source = str(cohort.get("config", {}).get("hand_source", cfg.hand_source))
-    if args.hand_source is not None and args.hand_source != source:
-        raise UserError(f"--hand-source {args.hand_source}: the cohort in {args.cohort} was "
-                        f"simulated with {source!r}")
-    cfg = dataclasses.replace(cfg, seed=int(cohort["seed"]), hand_source=source)
+    cohort, cfg = read_cohort_record(args.cohort, load_config(args.profile), args.hand_source)
     people = load_root(args.cohort / "participants", source="simulated")
     if not people:
         raise UserError(f"{args.cohort / 'participants'}: no simulated participants")

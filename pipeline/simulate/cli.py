@@ -125,26 +125,16 @@ def _cohort(args: argparse.Namespace) -> int:
 
 def _pool(args: argparse.Namespace) -> int:
     from pipeline.simulate.cohort import (
-        COHORT_FILE,
         IDEAL_POOL_DIR,
         POOL_DIR,
         draw_cohort,
         natural_index,
         write_pool,
     )
+    from pipeline.simulate.config import read_cohort_record
     from study.folders import load_root
 
-    cohort_path = args.cohort / COHORT_FILE
-    if not cohort_path.is_file():
-        raise UserError(f"{cohort_path}: no simulated cohort (run `python -m pipeline simulate "
-                        "cohort` first)")
-    cohort = json.loads(cohort_path.read_text())
-    cfg = _config(args)
-    source = str(cohort.get("config", {}).get("hand_source", cfg.hand_source))
-    if args.hand_source is not None and args.hand_source != source:
-        raise UserError(f"--hand-source {args.hand_source}: the cohort in {args.cohort} was "
-                        f"simulated with {source!r}; the pool must use the same")
-    cfg = dataclasses.replace(cfg, seed=int(cohort["seed"]), hand_source=source)
+    cohort, cfg = read_cohort_record(args.cohort, _config(args), args.hand_source)
     people = load_root(args.cohort / "participants", source="simulated")
     drawn = max([natural_index(p) for p in cohort["participants"]]
                 + [natural_index(e["id"]) for e in cohort["excluded"]])

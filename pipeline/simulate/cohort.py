@@ -37,7 +37,7 @@ import pandas as pd
 
 from pipeline.atomic import atomic_dir, write_json
 from pipeline.errors import UserError
-from pipeline.simulate.config import SimulateConfig
+from pipeline.simulate.config import COHORT_FILE, SimulateConfig
 from pipeline.simulate.gripper import (
     IdealHandState,
     ReplayHandState,
@@ -52,7 +52,6 @@ from pipeline.simulate.tasks import MAX_ATTEMPTS, TASKS
 from pipeline.simulate.trial import AttemptResult, AttemptRunner
 
 SIMULATOR: Final[str] = "pipeline.simulate/1"
-COHORT_FILE: Final[str] = "cohort.json"
 POOL_DIR: Final[str] = "pool"  # more participants for the power analysis (simulate pool)
 IDEAL_POOL_DIR: Final[str] = "pool-ideal"  # the pool again with ideal hand-state readers
 POOL_FILE: Final[str] = "pool.json"

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 from dataclasses import dataclass, field
-from typing import Any
+from pathlib import Path
+from typing import Any, Final
 
 from pipeline.errors import UserError
 from pipeline.profiles import build_config, profile_section
@@ -64,3 +66,26 @@ def config_from_dict(data: dict[str, Any], where: str = "simulate") -> SimulateC
 def load_config(profile: str) -> SimulateConfig:
     """The ``simulate`` section of a profile."""
     return config_from_dict(profile_section(profile, "simulate"), f"profile {profile!r} simulate")
+
+
+#: the cohort run's record, written last by ``simulate cohort`` (pipeline.simulate.cohort)
+COHORT_FILE: Final[str] = "cohort.json"
+
+
+def read_cohort_record(folder: Path, cfg: SimulateConfig, hand_source: str | None = None
+                       ) -> tuple[dict[str, Any], SimulateConfig]:
+    """The cohort record of ``folder`` and ``cfg`` with the cohort's seed and hand source.
+
+    The one reader for the commands that extend or analyse a cohort (``simulate pool``,
+    ``analysis power``); ``hand_source`` (a command's option) must match the cohort's.
+    """
+    path = folder / COHORT_FILE
+    if not path.is_file():
+        raise UserError(f"{path}: no simulated cohort (run `python -m pipeline simulate "
+                        "cohort` first)")
+    cohort = json.loads(path.read_text(encoding="utf-8"))
+    source = str(cohort.get("config", {}).get("hand_source", cfg.hand_source))
+    if hand_source is not None and hand_source != source:
+        raise UserError(f"--hand-source {hand_source}: the cohort in {folder} was simulated "
+                        f"with {source!r}; the pool and its analysis must use the same")
+    return cohort, dataclasses.replace(cfg, seed=int(cohort["seed"]), hand_source=source)
