@@ -7,11 +7,13 @@ RealSense ROS 2 bag of the compressedDepth transport (PNG, 640 x 480, k4abt body
 Then, side by side in one process, "decode" reads every depth message of the bag with
 rosbags and turns it into a depth array (the floor any reader of the bag pays: for raw
 images a zero-copy view, for compressedDepth the PNG decoding) and "import" runs the whole
-import (decode, body matching, writing the zstd-chunked episode). Prints and writes
+import (decode, body matching, writing the episode). Prints and writes
 ``bench/results/import.json``: per layout and overall (summed times) ``import_over_decode``
 (goal <= 1.3) and the import's frames per second. "write" times the episode writer alone on
-the imported episode held in memory, so ``import_over_decode_plus_write`` shows what the
-import adds beyond reading the bag and writing the episode.
+the imported episode held in memory (uncompressed chunks, the import's default), so
+``import_over_decode_plus_write`` shows what the import adds beyond reading the bag and
+writing the episode; "body" times decoding the body stream alone (the JSON file, or the
+bag's MarkerArray topic through rosbags), for ``import_over_decode_with_body``.
 """
 
 from __future__ import annotations
@@ -42,8 +44,13 @@ from _fixtures_import import (  # noqa: E402
 )
 
 from pipeline.episode import read_episode, write_episode  # noqa: E402
-from pipeline.importers.assemble import ImportOptions, import_recording  # noqa: E402
+from pipeline.importers.assemble import (  # noqa: E402
+    ImportOptions,
+    body_from_bag,
+    import_recording,
+)
 from pipeline.importers.bags import COMPRESSED, Bag  # noqa: E402
+from pipeline.importers.bodies import read_body_file  # noqa: E402
 from pipeline.importers.depth import compressed_to_mm, image_to_mm  # noqa: E402
 from pipeline.kinect import KINECT_V2  # noqa: E402
 from pipeline.synth.episodes import SynthConfig, generate_episode  # noqa: E402
@@ -59,6 +66,15 @@ def decode_only(bag_path: Path, topic: str) -> int:
             decode(msg, topic)
             n += 1
     return n
+
+
+def body_only(bag_path: Path, body_file: Path | None) -> None:
+    """Decoding the body stream alone: the body file, else the bag's body topic (rosbags)."""
+    if body_file is not None:
+        read_body_file(body_file, None, None)
+        return
+    with Bag([bag_path]) as bag:
+        body_from_bag(bag, ImportOptions("b1", "e1"))
 
 
 def main() -> None:
@@ -86,31 +102,38 @@ def main() -> None:
             write_json(work / "k4abt.json", k4abt_json(ep)))
         result: dict = {"frames_per_layout": args.frames, "repeats": args.repeats,
                         "layouts": {}}
-        tot_dec = tot_imp = 0.0
+        tot_dec = tot_imp = tot_body = 0.0
         for name, (bag, topic, body_file) in layouts.items():
             decode_only(bag, topic)  # warm the page cache and imports
-            t_dec, t_imp, t_wr = [], [], []
+            t_dec, t_imp, t_wr, t_body = [], [], [], []
             for r in range(args.repeats):  # interleaved so all see the same machine state
                 t = time.perf_counter()
                 n = decode_only(bag, topic)
                 t_dec.append(time.perf_counter() - t)
+                t = time.perf_counter()
+                body_only(bag, body_file)
+                t_body.append(time.perf_counter() - t)
                 t = time.perf_counter()
                 done = import_recording([bag], work / "out", ImportOptions(
                     "b1", f"{name.replace('_', '')}{r}", body_file=body_file))
                 t_imp.append(time.perf_counter() - t)
                 episode = read_episode(done["target"])
                 t = time.perf_counter()
-                write_episode(work / "write" / f"w{r}.mcap", episode)
+                write_episode(work / "write" / f"w{r}.mcap", episode, compression="none")
                 t_wr.append(time.perf_counter() - t)
-            dec, imp, wr = min(t_dec), min(t_imp), min(t_wr)
-            tot_dec, tot_imp = tot_dec + dec, tot_imp + imp
+            dec, imp, wr, body = min(t_dec), min(t_imp), min(t_wr), min(t_body)
+            tot_dec, tot_imp, tot_body = tot_dec + dec, tot_imp + imp, tot_body + body
             result["layouts"][name] = {"frames": n, "decode_s": round(dec, 3),
+                                       "body_decode_s": round(body, 3),
                                        "import_s": round(imp, 3), "write_s": round(wr, 3),
+                                       "import_over_decode_with_body": round(imp / (dec + body),
+                                                                             3),
                                        "import_over_decode_plus_write": round(imp / (dec + wr),
                                                                               3),
                                        "import_fps": round(n / imp, 1),
                                        "import_over_decode": round(imp / dec, 3)}
         result["import_over_decode"] = round(tot_imp / tot_dec, 3)
+        result["import_over_decode_with_body"] = round(tot_imp / (tot_dec + tot_body), 3)
     finally:
         shutil.rmtree(work, ignore_errors=True)
     args.out.parent.mkdir(parents=True, exist_ok=True)
@@ -118,7 +141,8 @@ def main() -> None:
     for name, r in result["layouts"].items():
         print(f"import {name}: {r['import_fps']} frames/s; import/decode = "
               f"{r['import_over_decode']}")
-    print(f"import/decode overall = {result['import_over_decode']} (goal <= 1.3)")
+    print(f"import/decode overall = {result['import_over_decode']} (goal <= 1.3); "
+          f"import/(decode of depth and body) = {result['import_over_decode_with_body']}")
 
 
 if __name__ == "__main__":

@@ -23,7 +23,6 @@ from mcap.reader import SeekingReader
 from mcap.records import Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap_ros2.decoder import DecoderFactory
-from mcap_ros2.writer import Writer as Ros2Writer
 
 from pipeline import rosmsg
 from pipeline.atomic import atomic_path
@@ -242,12 +241,14 @@ def check_episode(episode: Episode, where: str = "episode") -> None:
 
 
 def write_episode(path: str | os.PathLike[str], episode: Episode,
-                  depth_encoding: str = "16UC1", chunk_size: int = 4 * 1024 * 1024) -> Path:
+                  depth_encoding: str = "16UC1", chunk_size: int = 4 * 1024 * 1024,
+                  compression: str = "zstd") -> Path:
     """Write ``episode`` as a ROS 2 MCAP bag at ``path`` (atomically); returns the path.
 
-    ``depth_encoding`` is "16UC1" (millimetres) or "32FC1" (metres, 0 = no reading). The
-    episode is validated first (:func:`check_episode`): an invalid one raises
-    :class:`EpisodeError` and nothing is written.
+    ``depth_encoding`` is "16UC1" (millimetres) or "32FC1" (metres, 0 = no reading).
+    ``compression`` is the chunk compression (:data:`pipeline.rosmsg.COMPRESSIONS`; readers
+    accept all). The episode is validated first (:func:`check_episode`): an invalid one
+    raises :class:`EpisodeError` and nothing is written.
     """
     if depth_encoding not in DEPTH_ENCODINGS:
         raise ValueError(f"depth_encoding must be one of {DEPTH_ENCODINGS}")
@@ -256,65 +257,74 @@ def write_episode(path: str | os.PathLike[str], episode: Episode,
     meta = episode.meta
     if meta.n_frames is None:
         meta = EpisodeMeta(**{**meta.__dict__, "n_frames": len(episode)})
+    msgs = _Messages()
     with atomic_path(path, suffix=".mcap") as tmp, open(tmp, "wb") as fh:
-        writer = Ros2Writer(fh, chunk_size=chunk_size)
-        schemas = {t: writer.register_msgdef(t, rosmsg.MSGDEFS[t])
-                   for t in sorted(set(TOPIC_TYPES.values()))}  # sorted: same bytes per seed
+        writer = rosmsg.CdrWriter(fh, TOPIC_TYPES, chunk_size, compression)
         writer.add_metadata(METADATA_NAME, meta.to_record())
-        intr = episode.intrinsics
         if episode.depth_mm is not None:
             ns0 = int(episode.stamps_ns[0])
-            writer.write_message(TOPIC_CAMERA_INFO, schemas[TOPIC_TYPES[TOPIC_CAMERA_INFO]],
-                                 _camera_info(intr, ns0), log_time=ns0, publish_time=ns0)
+            writer.write(TOPIC_CAMERA_INFO, msgs.camera_info(episode.intrinsics, ns0), ns0)
         for t, frame in enumerate(episode.frames()):
             ns = frame.stamp_ns
-            hdr = rosmsg.header(ns, FRAME_ID)
-            poses = [{"position": {"x": float(p[0]), "y": float(p[1]), "z": float(p[2])},
-                      "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}
-                     for p in frame.joints]
-            writer.write_message(TOPIC_JOINTS, schemas["geometry_msgs/msg/PoseArray"],
-                                 {"header": hdr, "poses": poses}, log_time=ns,
-                                 publish_time=ns, sequence=t)
+            hdr = msgs.header(ns)
+            writer.write(TOPIC_JOINTS, msgs.pose_array(hdr, frame.joints), ns, t)
             if episode.labels is not None and frame.label != UNKNOWN:
-                writer.write_message(TOPIC_LABEL, schemas["std_msgs/msg/UInt8"],
-                                     {"data": int(frame.label)}, log_time=ns, publish_time=ns,
-                                     sequence=t)
+                writer.write(TOPIC_LABEL, msgs.uint8(frame.label), ns, t)
             if episode.keyposes is not None and frame.keypose != UNKNOWN:
-                writer.write_message(TOPIC_KEYPOSE, schemas["std_msgs/msg/UInt8"],
-                                     {"data": int(frame.keypose)}, log_time=ns,
-                                     publish_time=ns, sequence=t)
+                writer.write(TOPIC_KEYPOSE, msgs.uint8(frame.keypose), ns, t)
             if episode.hand_states is not None and frame.hand_state != UNKNOWN:
-                writer.write_message(TOPIC_HAND_STATE, schemas["std_msgs/msg/UInt8"],
-                                     {"data": int(frame.hand_state)}, log_time=ns,
-                                     publish_time=ns, sequence=t)
+                writer.write(TOPIC_HAND_STATE, msgs.uint8(frame.hand_state), ns, t)
             if frame.depth_mm is not None:
-                writer.write_message(TOPIC_DEPTH, schemas["sensor_msgs/msg/Image"],
-                                     _image(frame.depth_mm, hdr, depth_encoding), log_time=ns,
-                                     publish_time=ns, sequence=t)
+                writer.write(TOPIC_DEPTH, msgs.image(hdr, frame.depth_mm, depth_encoding),
+                             ns, t)
         writer.finish()
     return path
 
 
-def _image(depth_mm: np.ndarray, hdr: dict[str, Any], encoding: str) -> dict[str, Any]:
-    h, w = depth_mm.shape
-    if encoding == "16UC1":
-        data = np.ascontiguousarray(depth_mm, dtype="<u2").tobytes()
-        step = 2 * w
-    else:
-        data = (depth_mm.astype("<f4") / 1000.0).tobytes()
-        step = 4 * w
-    return {"header": hdr, "height": h, "width": w, "encoding": encoding, "is_bigendian": 0,
-            "step": step, "data": data}
+class _Messages:
+    """Builds the episode's messages as rosbags message objects (:func:`rosmsg.types`)."""
 
+    def __init__(self) -> None:
+        self.t = rosmsg.types()
+        self._identity = self.t["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0)
 
-def _camera_info(intr: Intrinsics, ns: int) -> dict[str, Any]:
-    k = intr.k_matrix()
-    return {"header": rosmsg.header(ns, FRAME_ID), "height": intr.height, "width": intr.width,
-            "distortion_model": "plumb_bob", "d": [0.0] * 5, "k": k,
-            "r": [1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0],
-            "p": [k[0], 0.0, k[2], 0.0, 0.0, k[4], k[5], 0.0, 0.0, 0.0, 1.0, 0.0],
-            "binning_x": 0, "binning_y": 0,
-            "roi": {"x_offset": 0, "y_offset": 0, "height": 0, "width": 0, "do_rectify": False}}
+    def header(self, ns: int) -> Any:
+        sec, nanosec = divmod(int(ns), 1_000_000_000)
+        return self.t["std_msgs/msg/Header"](
+            stamp=self.t["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec),
+            frame_id=FRAME_ID)
+
+    def pose_array(self, hdr: Any, joints: np.ndarray) -> Any:
+        """joints: (25, 3) float metres (NaN = not tracked) -> PoseArray, identity rotations."""
+        point, pose = self.t["geometry_msgs/msg/Point"], self.t["geometry_msgs/msg/Pose"]
+        return self.t["geometry_msgs/msg/PoseArray"](header=hdr, poses=[
+            pose(position=point(x=x, y=y, z=z), orientation=self._identity)
+            for x, y, z in np.asarray(joints, np.float64).tolist()])
+
+    def uint8(self, value: int) -> Any:
+        return self.t["std_msgs/msg/UInt8"](data=int(value))
+
+    def image(self, hdr: Any, depth_mm: np.ndarray, encoding: str) -> Any:
+        """depth_mm: (H, W) mm -> Image of ``encoding`` (16UC1 mm or 32FC1 m)."""
+        h, w = depth_mm.shape
+        if encoding == "16UC1":
+            data, step = np.ascontiguousarray(depth_mm, dtype="<u2"), 2 * w
+        else:
+            data, step = depth_mm.astype("<f4") / np.float32(1000.0), 4 * w
+        return self.t["sensor_msgs/msg/Image"](
+            header=hdr, height=h, width=w, encoding=encoding, is_bigendian=0, step=step,
+            data=data.reshape(-1).view(np.uint8))
+
+    def camera_info(self, intr: Intrinsics, ns: int) -> Any:
+        k = intr.k_matrix()
+        return self.t["sensor_msgs/msg/CameraInfo"](
+            header=self.header(ns), height=intr.height, width=intr.width,
+            distortion_model="plumb_bob", d=np.zeros(5), k=np.array(k, np.float64),
+            r=np.eye(3).reshape(-1),
+            p=np.array([k[0], 0.0, k[2], 0.0, 0.0, k[4], k[5], 0.0, 0.0, 0.0, 1.0, 0.0]),
+            binning_x=0, binning_y=0,
+            roi=self.t["sensor_msgs/msg/RegionOfInterest"](
+                x_offset=0, y_offset=0, height=0, width=0, do_rectify=False))
 
 
 # ----------------------------------------------------------------------------- reading

@@ -1,13 +1,14 @@
-"""ROS 2 message definitions (standard types only) and small converters.
+"""ROS 2 message definitions (standard types only), small converters and a CDR bag writer.
 
-The texts are the ``ros2msg`` schema encoding that ``mcap-ros2-support`` needs to write CDR:
-the type's own fields, then each dependency after a line of ``=`` and ``MSG: <type>``, as
+The texts are the ``ros2msg`` schema encoding that MCAP readers need to decode CDR: the
+type's own fields, then each dependency after a line of ``=`` and ``MSG: <type>``, as
 ``ros2 bag record`` writes them, so ``ros2 bag`` and Foxglove decode the bags unchanged.
 """
 
 from __future__ import annotations
 
-from typing import Any, Final
+from functools import cache
+from typing import IO, Any, Final
 
 _SEP: Final[str] = "=" * 80
 
@@ -59,3 +60,70 @@ def stamp_ns(msg_stamp: Any) -> int:
 def header(ns: int, frame_id: str) -> dict[str, Any]:
     """std_msgs/Header dict."""
     return {"stamp": stamp(ns), "frame_id": frame_id}
+
+
+# ----------------------------------------------------------------------------- writing
+
+#: chunk compressions a :class:`CdrWriter` offers (MCAP's own)
+COMPRESSIONS: Final[tuple[str, ...]] = ("zstd", "lz4", "none")
+
+
+@cache
+def _typestore() -> Any:
+    """rosbags' ROS 2 typestore: the standard types of MSGDEFS with generated CDR encoders."""
+    from rosbags.typesys import Stores, get_typestore
+
+    return get_typestore(Stores.ROS2_HUMBLE)
+
+
+def types() -> Any:
+    """Message classes by datatype, e.g. ``types()["sensor_msgs/msg/Image"](...)``."""
+    return _typestore().types
+
+
+def serialize(msg: Any, datatype: str) -> bytes | memoryview:
+    """CDR bytes of a rosbags message object of ``datatype`` (one of MSGDEFS)."""
+    return _typestore().serialize_cdr(msg, datatype)
+
+
+class CdrWriter:
+    """A ROS 2 MCAP bag writer: schemas from MSGDEFS, one channel per topic, CDR messages.
+
+    Messages are rosbags message objects (:func:`types`), encoded by rosbags' generated
+    serialisers rather than mcap-ros2-support's dynamic encoder, which walks every field in
+    Python (1 ms for a 25-pose PoseArray against 0.1 ms; the bytes are the same, a test
+    checks). compression: "zstd" (MCAP's default, level 3: about 2x smaller depth, 4 ms a
+    512 x 424 frame), "lz4" or "none" (what ``ros2 bag record`` writes by default).
+    """
+
+    def __init__(self, output: IO[bytes], topics: dict[str, str], chunk_size: int,
+                 compression: str = "zstd"):
+        from mcap.writer import CompressionType, Writer
+
+        if compression not in COMPRESSIONS:
+            raise ValueError(f"compression must be one of {COMPRESSIONS}")
+        self._writer = Writer(output, chunk_size=chunk_size,
+                              compression=CompressionType[compression.upper()])
+        self._writer.start(profile="ros2", library="pipeline.rosmsg")
+        self._schemas = {t: self._writer.register_schema(t, "ros2msg", MSGDEFS[t].encode())
+                         for t in sorted(set(topics.values()))}  # sorted: same bytes per run
+        self._topics = dict(topics)
+        self._channels: dict[str, int] = {}  # registered on a topic's first message
+
+    def _channel(self, topic: str) -> int:
+        if topic not in self._channels:
+            self._channels[topic] = self._writer.register_channel(
+                topic, "cdr", self._schemas[self._topics[topic]])
+        return self._channels[topic]
+
+    def add_metadata(self, name: str, record: dict[str, str]) -> None:
+        self._writer.add_metadata(name, record)
+
+    def write(self, topic: str, msg: Any, ns: int, sequence: int = 0) -> None:
+        """Write ``msg`` on ``topic`` with log and publish time ``ns``."""
+        self._writer.add_message(self._channel(topic), log_time=ns, publish_time=ns,
+                                 data=serialize(msg, self._topics[topic]),
+                                 sequence=sequence)
+
+    def finish(self) -> None:
+        self._writer.finish()

@@ -16,9 +16,8 @@ from pipeline.episode import (
     TOPIC_JOINTS,
     TOPIC_LABEL,
     Episode,
-    _camera_info,
 )
-from pipeline.kinect import KINECT_V2
+from pipeline.kinect import KINECT_V2, Intrinsics
 from pipeline.synth.episodes import SynthConfig, generate_episode
 from pipeline.synth.people import sample_people
 
@@ -28,6 +27,17 @@ def small_episode(n_frames: int = 12, person: int = 0, index: int = 0) -> tuple[
     """A short synthetic episode and its true closure."""
     people = sample_people(2, seed=3)
     return generate_episode(people[person], index, SynthConfig(), n_frames=n_frames)
+
+
+def camera_info_dict(intr: Intrinsics, ns: int) -> dict:
+    """CameraInfo as mcap-ros2-support's encoder takes it (a writer independent of ours)."""
+    k = intr.k_matrix()
+    return {"header": rosmsg.header(ns, "kinect_depth"), "height": intr.height,
+            "width": intr.width, "distortion_model": "plumb_bob", "d": [0.0] * 5, "k": k,
+            "r": [1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0],
+            "p": [k[0], 0.0, k[2], 0.0, 0.0, k[4], k[5], 0.0, 0.0, 0.0, 1.0, 0.0],
+            "binning_x": 0, "binning_y": 0,
+            "roi": {"x_offset": 0, "y_offset": 0, "height": 0, "width": 0, "do_rectify": False}}
 
 
 def write_raw_bag(path: Path, *, n: int = 4, encoding: str = "16UC1", width: int = 512,
@@ -47,7 +57,7 @@ def write_raw_bag(path: Path, *, n: int = 4, encoding: str = "16UC1", width: int
         w.add_metadata(METADATA_NAME, meta)
         if TOPIC_CAMERA_INFO in topics:
             w.write_message(TOPIC_CAMERA_INFO, sch["sensor_msgs/msg/CameraInfo"],
-                            _camera_info(KINECT_V2, stamps[0]), log_time=stamps[0])
+                            camera_info_dict(KINECT_V2, stamps[0]), log_time=stamps[0])
         for ns in stamps:
             hdr = rosmsg.header(ns, "kinect_depth")
             if TOPIC_JOINTS in topics:

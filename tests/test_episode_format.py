@@ -33,6 +33,41 @@ def test_round_trip_is_exact(bag, episode):
     assert back.intrinsics == episode.intrinsics
 
 
+@pytest.mark.parametrize("compression", ["lz4", "none"])
+def test_every_chunk_compression_round_trips_exactly(tmp_path, episode, compression):
+    back = read_episode(write_episode(tmp_path / "c.mcap", episode, compression=compression))
+    np.testing.assert_array_equal(back.depth_mm, episode.depth_mm)
+    np.testing.assert_array_equal(back.joints, episode.joints)
+    assert back.meta == episode.meta
+
+
+def test_the_writer_encodes_the_bytes_of_the_published_definitions(tmp_path, episode):
+    """Each message decodes, with mcap-ros2-support reading the file's own schemas, to what
+    the episode holds (so the CDR fits MSGDEFS, not only our reader)."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    path = write_episode(tmp_path / "d.mcap", episode, depth_encoding="32FC1")
+    seen: dict[str, list] = {}
+    with open(path, "rb") as fh:
+        for _, channel, _, msg in make_reader(fh, decoder_factories=[DecoderFactory()]
+                                              ).iter_decoded_messages():
+            seen.setdefault(channel.topic, []).append(msg)
+    poses = seen["/body/joints"]
+    got = np.array([[(p.position.x, p.position.y, p.position.z) for p in m.poses]
+                    for m in poses])
+    np.testing.assert_array_equal(got, episode.joints)
+    assert all((p.orientation.w, p.orientation.x) == (1.0, 0.0) for p in poses[0].poses)
+    image = seen["/camera/depth/image_raw"][3]
+    metres = np.frombuffer(bytes(image.data), "<f4").reshape(image.height, image.width)
+    np.testing.assert_allclose(metres * 1000.0, episode.depth_mm[3], atol=1e-3)
+    assert image.step == 4 * image.width and image.encoding == "32FC1"
+    assert [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in poses] == \
+        episode.stamps_ns.tolist()
+    info = seen["/camera/depth/camera_info"][0]
+    assert list(info.k) == episode.intrinsics.k_matrix() and info.width == image.width
+
+
 def test_float_metres_encoding_reads_back_as_millimetres(tmp_path, episode):
     path = write_episode(tmp_path / "f.mcap", episode, depth_encoding="32FC1")
     np.testing.assert_array_equal(read_episode(path).depth_mm, episode.depth_mm)

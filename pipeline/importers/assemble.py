@@ -8,6 +8,7 @@ with ``force``).
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -61,6 +62,7 @@ class ImportOptions:
     fps: float | None = None
     depth_unit_m: float | None = None
     calibration: Path | None = None
+    compression: str = "none"  # the episode's chunk compression (pipeline.rosmsg.COMPRESSIONS)
     force: bool = False
 
 
@@ -114,7 +116,9 @@ def bag_depth(bag: Bag, opts: ImportOptions) -> Depth:
         return compressed_to_mm(msg, where) if compressed else image_to_mm(msg, where, unit)
 
     stamps = [s for s, _ in pairs]
-    frames = LazyDepth([m for _, m in pairs], decode, where)
+    # PNG decoding releases the GIL: one thread a core; a raw frame is a view, one is enough
+    workers = min(4, os.cpu_count() or 1) if compressed else 1
+    frames = LazyDepth([m for _, m in pairs], decode, where, workers=workers)
     h, w = frames.shape[1:]
     intr = scaled_intrinsics(intr, w, h, where)
     extra = {"depth_topic": topic, "info_topic": info_topic}
@@ -202,8 +206,15 @@ def import_recording(sources: list[Path], out: Path, opts: ImportOptions) -> dic
 def _import(bag: Bag | None, sources: list[Path], target: Path, opts: ImportOptions,
             t_start: float) -> dict[str, Any]:
     name = bag.name if bag is not None else str(sources[0])
-    if opts.kind == "hands" and bag is not None:
-        depth_topic(bag, opts)  # a missing depth stream is named before the body is read
+    if bag is not None:
+        # a missing depth stream is named before the body is read; the streams the import
+        # reads are then decoded in one pass over the bag
+        wanted = [depth_topic(bag, opts)] if opts.kind == "hands" else []
+        if not opts.body_file:
+            wanted.append(bag.by_type(opts.body_topic, (MARKERS, POSES), "--body-topic"))
+        if opts.labels_topic is not None and opts.labels_csv is None:
+            wanted.append(bag.named(opts.labels_topic, LABEL_TYPES, "--labels-topic"))
+        bag.prefetch([t for t in wanted if t is not None])
     body = read_body_file(opts.body_file, opts.body_format, opts.body_id) if opts.body_file \
         else (body_from_bag(bag, opts) if bag is not None else None)
     if body is None:
@@ -255,7 +266,7 @@ def _import(bag: Bag | None, sources: list[Path], target: Path, opts: ImportOpti
         intrinsics=depth.intrinsics if depth is not None else Intrinsics(),
         hand_states=hand_states)
     try:
-        write_episode(target, episode)
+        write_episode(target, episode, compression=opts.compression)
     finally:
         if isinstance(frames, LazyDepth):
             frames.close()

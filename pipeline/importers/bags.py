@@ -60,9 +60,31 @@ class Bag:
         self.topics: dict[str, str] = {}
         for c in self.reader.connections:
             self.topics.setdefault(c.topic, c.msgtype)
+        self._read: dict[str, list[tuple[int, Any]]] = {}  # topic -> messages, see prefetch
 
     def close(self) -> None:
+        self._read.clear()
         self.reader.close()
+
+    def prefetch(self, topics: Sequence[str]) -> None:
+        """Decode ``topics`` in one pass over the bag, for :meth:`messages` to serve: a bag
+        interleaves its topics in the same chunks, so each topic read on its own is a
+        whole pass (the depth, then the body, then the labels)."""
+        topics = [t for t in dict.fromkeys(topics) if t not in self._read]
+        if not topics:
+            return
+        conns = [c for c in self.reader.connections if c.topic in topics]
+        read: dict[str, list[tuple[int, Any]]] = {t: [] for t in topics}
+        topic = topics[0]
+        try:
+            for conn, log_time, raw in self.reader.messages(connections=conns):
+                topic = conn.topic
+                msg = self.reader.deserialize(raw, conn.msgtype)
+                read[topic].append((stamp_ns(msg, log_time), msg))
+        except Exception as exc:
+            raise ImportFailure(f"{self.name}: cannot decode {topic} ({_one_line(exc)})"
+                                ) from None
+        self._read.update(read)
 
     def __enter__(self) -> Bag:
         return self
@@ -80,6 +102,9 @@ class Bag:
 
     def messages(self, topic: str) -> Iterator[tuple[int, Any]]:
         """(header stamp ns, decoded message) of ``topic`` in bag order."""
+        if topic in self._read:
+            yield from self._read[topic]
+            return
         conns = [c for c in self.reader.connections if c.topic == topic]
         try:
             for conn, log_time, raw in self.reader.messages(connections=conns):

@@ -7,6 +7,7 @@ from pathlib import Path
 
 from pipeline.importers.assemble import KINDS, ImportOptions, import_recording
 from pipeline.importers.bodies import FORMATS
+from pipeline.rosmsg import COMPRESSIONS
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -40,6 +41,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "else 0.001)")
     p.add_argument("--calibration", type=Path,
                    help="Azure Kinect calibration.json (default: the one in the .mkv)")
+    p.add_argument("--compression", choices=COMPRESSIONS, default="none",
+                   help="chunk compression of the episode (default: none, as the drivers "
+                        "record; zstd makes depth about 2x smaller at about 4 ms a frame)")
     p.add_argument("--force", action="store_true", help="replace an existing episode file")
 
 

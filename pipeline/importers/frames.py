@@ -22,16 +22,18 @@ class LazyDepth:
 
     items: the recorded messages in frame order; decode(item) -> (H, W) uint16 mm.
     The first frame is decoded up front to learn the size (``shape``: (T, H, W)); a frame
-    of another size raises :class:`ImportFailure` when it is reached.
+    of another size raises :class:`ImportFailure` when it is reached. ``workers`` threads
+    decode ahead (more than one pays only for decoders that release the GIL: PNG).
     """
 
     dtype = np.dtype(np.uint16)  # what decode returns; the writer's checks read it
 
     def __init__(self, items: Sequence[Any], decode: Callable[[Any], np.ndarray], where: str,
-                 ahead: int = 6):
+                 ahead: int = 6, workers: int = 1):
         if not items:
             raise ImportFailure(f"{where}: holds no depth frames")
         self.items, self.decode, self.where, self.ahead = list(items), decode, where, ahead
+        self.workers = max(1, workers)
         first = decode(self.items[0])
         self.shape = (len(self.items), *first.shape)
         self._done: dict[int, np.ndarray] = {0: first}
@@ -46,7 +48,8 @@ class LazyDepth:
             frame = self._done.pop(t)
         else:
             if self._pool is None:
-                self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="depth")
+                self._pool = ThreadPoolExecutor(max_workers=self.workers,
+                                                thread_name_prefix="depth")
             for k in range(t, min(t + self.ahead + 1, len(self.items))):
                 if k not in self._futures:
                     self._futures[k] = self._pool.submit(self.decode, self.items[k])
