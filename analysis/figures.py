@@ -68,7 +68,8 @@ def durations_figure(out: pd.DataFrame, source: str) -> plt.Figure:
         ax.grid(axis="y", alpha=0.3)
     axes[0].legend(fontsize=8, loc="upper right")
     n = out["participant"].nunique()
-    fig.suptitle(f"Task durations, {source} participants (n = {n})", fontsize=11)
+    fig.suptitle(f"Task durations, {schema.source_label(source).lower()} participants (n = {n})",
+                 fontsize=11)
     return fig
 
 
@@ -94,7 +95,7 @@ def likert_figure(likert: pd.DataFrame, source: str) -> plt.Figure:
         ax.grid(axis="y", alpha=0.3)
     axes[0].set_ylabel("answer (1-5)")
     label = "SIMULATED answers (response model)" if source == "simulated" else "answers"
-    fig.suptitle(f"Likert {label}, {source} participants", fontsize=11)
+    fig.suptitle(f"Likert {label}, {schema.source_label(source).lower()} participants", fontsize=11)
     return fig
 
 
@@ -147,7 +148,8 @@ def learning_figure(out: pd.DataFrame, info: list[dict[str, Any]], source: str
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, ncol=2 if len(ids) > 8 else 1, loc="upper left",
               bbox_to_anchor=(1.0, 1.0))
-    ax.set_title(f"Learning curves, {source} participants", fontsize=11)
+    ax.set_title(f"Learning curves, {schema.source_label(source).lower()} participants",
+                 fontsize=11)
     return fig
 
 
@@ -164,6 +166,8 @@ def make_figures(stats_dir: Path, out_dir: Path) -> dict[str, Any]:
     figures, skipped = [], []
     for source in schema.SOURCES:
         o = out[out["source"] == source]
+        if o.empty and source not in schema.EXPECTED_SOURCES:
+            continue  # no example folder was added
         if o.empty:
             for kind in ("durations", "learning", "likert"):
                 skipped.append({"kind": kind, "source": source,

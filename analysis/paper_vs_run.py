@@ -125,12 +125,15 @@ def dataset_words(run_info: Path | None) -> str:
     return "synthetic episodes, not the paper's real recordings"
 
 
-def build(paper: dict[str, Any], likert: dict[str, Any], real_ids: list[str],
+def build(paper: dict[str, Any], likert: dict[str, Any], recorded_ids: list[str],
           classifier: Path | None, ref: dict[str, Any],
           run_info: Path | None = None) -> dict[str, Any]:
-    """The record: rows in ``COLUMNS`` order, the participants the comparison used, notes."""
+    """The record: rows in ``COLUMNS`` order, the participants the comparison used, notes.
+
+    recorded_ids: the participants under the participants root (real and example ones).
+    """
     used = list(ref["table4"]["participants"])
-    others = [p for p in real_ids if p not in used]
+    others = [p for p in recorded_ids if p not in used]
     notes = []
     if others:
         notes.append(f"Paper vs this run uses {', '.join(used)} only (the paper's "
@@ -143,5 +146,5 @@ def build(paper: dict[str, Any], likert: dict[str, Any], real_ids: list[str],
                  "real participants: none (not invented)" if lk.get("status") == "absent"
                  else "see the Statistics section", "", "likert.json real")]
     return {"columns": list(COLUMNS), "rows": rows, "participants_used": used,
-            "other_real_participants": others, "notes": notes,
+            "other_participants": others, "notes": notes,
             "classifier_profile": (summary or {}).get("profile")}

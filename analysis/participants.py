@@ -32,8 +32,11 @@ __all__ = ["REAL_ROOT", "ROOT_SOURCE", "SIMULATED_ROOT", "Participant", "add_par
 
 REAL_ROOT: Final[Path] = Path("dataset/participants")
 SIMULATED_ROOT: Final[Path] = Path("dataset/derived/simulated/participants")
-#: The source every participant under a default root must have: the two are never mixed.
-ROOT_SOURCE: Final[dict[Path, str]] = {REAL_ROOT: "real", SIMULATED_ROOT: "simulated"}
+#: The sources a participant under a default root may have: simulated participants are never
+#: mixed with recorded ones; the participants root also takes the invented "example" folder
+#: (analysed as its own cohort, never with the real one).
+ROOT_SOURCE: Final[dict[Path, tuple[str, ...]]] = {REAL_ROOT: ("real", "example"),
+                                                   SIMULATED_ROOT: ("simulated",)}
 
 
 def _check_recording(path: Path, pid: str) -> None:
@@ -62,7 +65,7 @@ def load_root(root: str | os.PathLike[str], source: str | None = None,
     return folders.load_root(root, source, _check_recording if check_recording else None)
 
 
-def _expected_source(root: Path) -> str | None:
+def _expected_source(root: Path) -> tuple[str, ...] | None:
     for default, source in ROOT_SOURCE.items():
         if root.resolve() == default.resolve():
             return source
@@ -89,10 +92,10 @@ def add_participant(src: str | os.PathLike[str], root: str | os.PathLike[str] = 
         raise UserError(f"{target}: participant {pid!r} already exists (use --replace to "
                         "overwrite it)")
     expected = _expected_source(root)
-    if expected is not None and info.source != expected:
+    if expected is not None and info.source not in expected:
         raise UserError(f"{src / schema.PARTICIPANT_FILE}: source {info.source!r} cannot be "
-                        f"added to {root}, which holds {expected!r} participants only "
-                        "[source-root]")
+                        f"added to {root}, which holds {' or '.join(map(repr, expected))} "
+                        "participants only [source-root]")
     files = [name for name in sorted(folders.allowed_files(info)) if (src / name).is_file()]
     with atomic_dir(target) as tmp:
         for name in files:

@@ -29,6 +29,9 @@ Q1_CAVEAT: Final[str] = (
     "Simulated Likert answers come from the simulation's response model: NA-PM's gain is "
     "constant, so the model answers Q1 (smoothness) in NA-PM's favour by construction. The "
     "NA-PM > TPS-PM direction of Q1 here is a property of that model, not evidence.")
+EXAMPLE_CAPTION: Final[str] = (
+    "Invented values that show the participant folder format (source \"example\"): analysed "
+    "as their own cohort, never with the real participants, and not evidence of anything.")
 
 
 @dataclass(frozen=True)
@@ -256,6 +259,8 @@ def dataset_section(inp: Inputs) -> Section:
         return sec
     for source in schema.SOURCES:
         rows = inp.participants.get(source, [])
+        if not rows and source not in schema.EXPECTED_SOURCES:
+            continue  # no example folder was added: nothing to say
         if not rows:
             hint = "" if source == "real" else f" (run make {SIM_MAKE})"
             sec.blocks.append(missing(f"{source.capitalize()} participants",
@@ -269,7 +274,8 @@ def dataset_section(inp: Inputs) -> Section:
             "Likert answers": r["n_likert"] or "none",
             "Q3-Q5 answers": ", ".join(r["free_text"]) or "none",
             "calibration": r["calibration"] or "none"} for r in rows])
-        sec.blocks.append(table(df, f"{source.capitalize()} participants ({len(rows)})"))
+        sec.blocks.append(table(df, f"{schema.source_label(source)} participants ({len(rows)})",
+                                EXAMPLE_CAPTION if source == "example" else ""))
     lk = inp.likert.get("real", {})
     if lk.get("status") == "absent":
         sec.blocks.append(text(f"Likert answers of the real participants: {lk['reason']}.",
@@ -289,6 +295,8 @@ def trials_section(inp: Inputs) -> Section:
         return sec
     for source in schema.SOURCES:
         o = inp.outcomes[inp.outcomes["source"] == source]
+        if o.empty and source not in schema.EXPECTED_SOURCES:
+            continue
         if o.empty:
             sec.blocks.append(missing(f"{source.capitalize()} trials",
                                       f"missing (run make {SIM_MAKE})" if source != "real"
@@ -297,9 +305,9 @@ def trials_section(inp: Inputs) -> Section:
         lay = paper_layout(o)
         lay.columns = [f"{schema.SHORT[m]} {t}" for m, t in lay.columns]
         n = o["participant"].nunique()
-        sec.blocks.append(table(lay, f"{source.capitalize()} participants: duration (s) per "
-                                     "task, NA-PM tasks 1-5 then TPS-PM tasks 1-5", index=True,
-                                fold=n > 5))
+        label = schema.source_label(source)
+        sec.blocks.append(table(lay, f"{label} participants: duration (s) per task, NA-PM "
+                                     "tasks 1-5 then TPS-PM tasks 1-5", index=True, fold=n > 5))
     return sec
 
 
@@ -390,8 +398,10 @@ def stats_section(inp: Inputs) -> Section:
     else:
         sec.blocks.append(missing("The paper's t-test", paper.get("reason", "missing")))
     for source in schema.SOURCES:
-        label = source.capitalize()
+        label = schema.source_label(source)
         s = inp.summary.get(source, {})
+        if s.get("status") != "ok" and source not in schema.EXPECTED_SOURCES:
+            continue
         if s.get("status") != "ok":
             sec.blocks.append(missing(f"{label} participants: statistics",
                                       f"missing (run make {SIM_MAKE})" if source != "real"

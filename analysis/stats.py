@@ -25,6 +25,7 @@ from scipy import optimize, stats
 from analysis import paper_vs_run, schema
 from analysis.participants import (
     REAL_ROOT,
+    ROOT_SOURCE,
     SIMULATED_ROOT,
     Participant,
     likert_frame,
@@ -465,10 +466,15 @@ def cohort_info(participants: list[Participant]) -> list[dict[str, Any]]:
 
 def compute(real: list[Participant], simulated: list[Participant],
             cfg: StatsConfig = StatsConfig(), ref: dict[str, Any] | None = None,
-            classifier: Path | None = None, run_info: Path | None = None) -> dict[str, Any]:
-    """All statistics as JSON-ready dicts keyed by output file stem, plus the outcomes table."""
+            classifier: Path | None = None, run_info: Path | None = None,
+            example: list[Participant] | None = None) -> dict[str, Any]:
+    """All statistics as JSON-ready dicts keyed by output file stem, plus the outcomes table.
+
+    One cohort per source (``schema.SOURCES``), each analysed on its own: the real and
+    simulated participants, and the invented example folders, if any were added.
+    """
     ref = ref or load_reference()
-    cohorts = {"real": real, "simulated": simulated}
+    cohorts = {"real": real, "simulated": simulated, "example": example or []}
     outs = {s: outcomes(trials_frame(ps)) for s, ps in cohorts.items()}
     summary, paired, likert = {}, {}, {}
     for source, ps in cohorts.items():
@@ -489,10 +495,12 @@ def compute(real: list[Participant], simulated: list[Participant],
              {"status": "missing", "reason": "no real participants found"})
     from analysis.models import models_section  # mixed and ordinal models (models.json)
 
-    lk = likert_frame(real + simulated)
+    everyone = [p for ps in cohorts.values() for p in ps]
+    lk = likert_frame(everyone)
     models = models_section(outs, {s: lk[lk["source"] == s] if "source" in lk else lk.iloc[:0]
                                    for s in cohorts})
-    vs_run = paper_vs_run.build(paper, likert, [p.id for p in real], classifier, ref, run_info)
+    vs_run = paper_vs_run.build(paper, likert, [p.id for p in real + cohorts["example"]],
+                                classifier, ref, run_info)
     return {
         "summary": summary, "paired": paired, "likert": likert, "paper": paper,
         "models": models, "paper_vs_run": vs_run,
@@ -501,7 +509,7 @@ def compute(real: list[Participant], simulated: list[Participant],
         "participants": {s: cohort_info(ps) for s, ps in cohorts.items()},
         "outcomes": pd.concat([o for o in outs.values() if not o.empty] or [outs["real"]],
                               ignore_index=True),
-        "likert_answers": likert_frame(real + simulated),
+        "likert_answers": lk,
     }
 
 
@@ -524,7 +532,8 @@ def write(results: dict[str, Any], out_dir: Path) -> list[Path]:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--real", type=Path, default=REAL_ROOT,
-                        help=f"root of the real participants (default {REAL_ROOT})")
+                        help=f"root of the recorded participants: source real, or example "
+                             f"for an invented folder (default {REAL_ROOT})")
     parser.add_argument("--simulated", type=Path, default=SIMULATED_ROOT,
                         help=f"root of the simulated participants (default {SIMULATED_ROOT})")
     parser.add_argument("--classifier", type=Path, default=None,
@@ -537,12 +546,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    real = load_root(args.real, source="real")
-    simulated = load_root(args.simulated, source="simulated")
-    if not real and not simulated:
+    recorded = load_root(args.real, source=ROOT_SOURCE[REAL_ROOT])
+    simulated = load_root(args.simulated, source=ROOT_SOURCE[SIMULATED_ROOT])
+    if not recorded and not simulated:
         raise UserError(f"no participants under {args.real} or {args.simulated}: expected "
                         "folders <id>/participant.json (see docs/study.md)")
-    results = compute(real, simulated, classifier=args.classifier, run_info=args.run_info)
+    real = [p for p in recorded if p.info.source == "real"]
+    example = [p for p in recorded if p.info.source == "example"]
+    results = compute(real, simulated, classifier=args.classifier, run_info=args.run_info,
+                      example=example)
     for path in write(results, args.out):
         print(f"wrote {path}")
     paper = results["paper"]

@@ -1,6 +1,8 @@
-# Teleoperation loop (docs/teleop.md): the dataset's first episode replayed through each pose
-# map of its participant (TPS-PM and NA-PM) -> ROS 2 bag + latency/summary JSON + rerun log;
-# latency benchmark on one core. The participant's map comes from the calibration stage.
+# Teleoperation loop (docs/teleop.md): the dataset's first episode whose participant has a map
+# replayed through each pose map of that participant (TPS-PM and NA-PM) -> ROS 2 bag +
+# latency/summary JSON + rerun log; latency benchmark on one core. The maps come from the
+# calibration stage; when none of the episodes' participants has one, the replay is skipped
+# with one line (and retried by the next make, as its files do not exist).
 TELEOP_OUT := $(REPORTS)/teleop
 TELEOP_MODEL := $(DERIVED)/models/lrcn.safetensors
 TELEOP_INPUTS := $(EPISODE_INPUTS) $(MAPS)/index.json $(TELEOP_MODEL)
@@ -8,16 +10,16 @@ TELEOP_RUNS := $(foreach m,tps napm,$(TELEOP_OUT)/replay_$(m).mcap)
 TELEOP_ALL := $(TELEOP_RUNS) $(foreach m,tps napm,$(TELEOP_OUT)/replay_$(m).latency.json \
   $(TELEOP_OUT)/replay_$(m).summary.json $(REPORTS)/rrd/teleop_$(m).rrd)
 
-# One run per map; the bag, its two JSON files and the rerun log are written together.
-$(TELEOP_OUT)/replay_%.mcap $(TELEOP_OUT)/replay_%.latency.json \
-  $(TELEOP_OUT)/replay_%.summary.json $(REPORTS)/rrd/teleop_%.rrd: \
-  export FIRST_EPISODE_FILE = $(FIRST_EPISODE)
+# One run per map; the bag, its two JSON files and the rerun log are written together. The
+# episode files go to the command through a file and xargs, never through a shell string.
 $(TELEOP_OUT)/replay_%.mcap $(TELEOP_OUT)/replay_%.latency.json \
   $(TELEOP_OUT)/replay_%.summary.json $(REPORTS)/rrd/teleop_%.rrd: \
   $(TELEOP_INPUTS) $(TELEOP_SRC) $(PROFILE_FILE) | $(INSTALLED)
-	$(PY) -m pipeline teleop --replay "$$FIRST_EPISODE_FILE" --maps $(MAPS) \
-	  --classifier $(TELEOP_MODEL) --mapping $* --profile "$$PROFILE" \
-	  --rrd $(REPORTS)/rrd/teleop_$*.rrd --out $(TELEOP_OUT)/replay_$*.mcap
+	$(file >$(DERIVED)/.teleop-$*-files,$(subst $(space),$(newline),$(EPISODE_FILES)))
+	xargs -d '\n' -a $(DERIVED)/.teleop-$*-files $(PY) -m pipeline teleop --maps $(MAPS) \
+	  --classifier $(TELEOP_MODEL) --mapping $* --profile "$$PROFILE" --skip-unmapped \
+	  --rrd $(REPORTS)/rrd/teleop_$*.rrd --out $(TELEOP_OUT)/replay_$*.mcap --replay
+	rm -f $(DERIVED)/.teleop-$*-files
 
 teleop: $(TELEOP_RUNS) ## Replay the first episode through TPS-PM and NA-PM (reports/teleop, reports/rrd)
 

@@ -58,7 +58,8 @@ pd.set_option("display.width", 160)
 # is a failed (untimed) attempt before the timed success.
 
 # %%
-real = load_root(ROOT / "dataset" / "participants", source="real")
+recorded = load_root(ROOT / "dataset" / "participants", source=("real", "example"))
+real = [p for p in recorded if p.info.source == "real"]  # an added example is not pooled
 trials = trials_frame(real)
 print(f"{len(real)} real participants, {len(trials)} attempts, "
       f"{(trials['outcome'] == 'fail').sum()} failed")

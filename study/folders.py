@@ -94,13 +94,15 @@ def load_participant(folder: str | os.PathLike[str], expect_id: str | None = Non
     return Participant(info, trials, likert, folder)
 
 
-def load_root(root: str | os.PathLike[str], source: str | None = None,
+def load_root(root: str | os.PathLike[str], source: str | tuple[str, ...] | None = None,
               recording_check: RecordingCheck | None = None) -> list[Participant]:
     """Every participant folder under ``root`` (p1, p2, ..., p10 order).
 
     Hidden entries (leftovers of an interrupted add) and plain files (a provenance note)
-    are skipped. A missing root is an empty cohort. ``source``: require this source.
+    are skipped. A missing root is an empty cohort. ``source``: require this source (or one
+    of these sources).
     """
+    allowed = (source,) if isinstance(source, str) else source
     root = Path(root)
     if not root.is_dir():
         return []
@@ -118,9 +120,10 @@ def load_root(root: str | os.PathLike[str], source: str | None = None,
                             f"{entry.name!r} differ only in case [id-case]")
         seen[entry.name.lower()] = entry.name
         p = load_participant(entry, recording_check=recording_check)
-        if source is not None and p.info.source != source:
+        if allowed is not None and p.info.source not in allowed:
             raise UserError(f"{entry / schema.PARTICIPANT_FILE}: source {p.info.source!r} under "
-                            f"{root}, which holds {source!r} participants only [source-root]")
+                            f"{root}, which holds {' or '.join(map(repr, allowed))} "
+                            "participants only [source-root]")
         out.append(p)
     return sorted(out, key=lambda p: natural_key(p.id))
 

@@ -23,6 +23,7 @@ from study.errors import UserError
 from study.ids import ID_FORM, ID_RE, check_participant_id, is_id
 from study.vocabulary import (
     ATOMIC_MOVES,
+    EXPECTED_SOURCES,
     FREE_TEXT,
     LIKERT_RANGE,
     MAPPINGS,
@@ -32,12 +33,15 @@ from study.vocabulary import (
     SHORT,
     SOURCES,
     TASKS,
+    source_label,
 )
 
-__all__ = ["ATOMIC_MOVES", "CALIBRATION_RE", "FREE_TEXT", "ID_FORM", "ID_RE", "LIKERT_COLUMNS",
+__all__ = ["ATOMIC_MOVES", "CALIBRATION_RE", "EXPECTED_SOURCES", "FREE_TEXT", "ID_FORM",
+           "ID_RE", "LIKERT_COLUMNS",
            "LIKERT_FILE", "LIKERT_RANGE", "MAPPINGS", "MAX_ATTEMPTS", "OUTCOMES",
            "PARTICIPANT_FILE", "QUESTIONS", "SCHEMA_VERSION", "SHORT", "SOURCES", "TASKS",
            "TRIALS_FILE", "TRIAL_COLUMNS", "ParticipantInfo", "check_participant_id",
+           "source_label",
            "read_likert", "read_participant_json", "read_trials"]
 
 SCHEMA_VERSION: Final[int] = 1
@@ -57,7 +61,7 @@ class ParticipantInfo(BaseModel):
 
     schema_version: Literal[1] = SCHEMA_VERSION
     id: str  # a study.ids id, equal to the folder name
-    source: Literal["real", "simulated"]
+    source: Literal["real", "simulated", "example"]  # study.vocabulary.SOURCES
     # Where the data comes from: a citation, a lab protocol, or the simulator and its seed.
     provenance: str | dict[str, Any]
     # Order in which the participant used the mappings, e.g. ["NA-PM", "TPS-PM"]; None: unknown.

@@ -20,7 +20,19 @@ MAPPING_ALIASES: Final[dict[str, str]] = {"na-pm": NA_PM, "napm": NA_PM, "na": N
                                           "tps-pm": TPS_PM, "tps": TPS_PM}
 SHORT: Final[dict[str, str]] = {NA_PM: "NA", TPS_PM: "TPS"}  # axis and column labels
 
-SOURCES: Final[tuple[str, ...]] = ("real", "simulated")
+#: Where a participant's numbers come from: "real" (a person in a study: the paper's p1-p5 or
+#: one you recorded), "simulated" (the simulation stage), "example" (invented values that show
+#: the folder format, such as tests/data/participant_example). Sources are never pooled.
+SOURCES: Final[tuple[str, ...]] = ("real", "simulated", "example")
+#: Sources whose absence the report names; an absent "example" cohort is simply not shown.
+EXPECTED_SOURCES: Final[tuple[str, ...]] = ("real", "simulated")
+
+
+def source_label(source: str) -> str:
+    """How reports and figures name a cohort: "Real", "Simulated", "Example (invented)"."""
+    return "Example (invented)" if source == "example" else source.capitalize()
+
+
 TASKS: Final[tuple[int, ...]] = (1, 2, 3, 4, 5)  # paper §7.2
 #: Minimum number of atomic movements per task (paper §7.2, Table 4 row "atm").
 ATOMIC_MOVES: Final[dict[int, int]] = {1: 4, 2: 12, 3: 8, 4: 8, 5: 8}

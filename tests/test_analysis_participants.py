@@ -32,8 +32,11 @@ def test_add_copies_a_valid_folder_under_its_id(root):
     before = snapshot(root)
     target = add_participant(EXAMPLE, root, "ex1")
     assert target == root / "ex1"
-    ps = {p.id: p for p in load_root(root, source="real")}
+    ps = {p.id: p for p in load_root(root, source=("real", "example"))}
     assert sorted(ps) == ["ex1", "p1", "p2", "p3", "p4", "p5"]
+    assert ps["ex1"].info.source == "example"
+    with pytest.raises(UserError, match=r"source 'example' .*\[source-root\]"):
+        load_root(root, source="real")
     for name in ("participant.json", "trials.csv", "likert.csv"):
         assert (target / name).read_bytes() == (EXAMPLE / name).read_bytes()
     assert ps["ex1"].has_likert and ps["ex1"].info.free_text["Q4"]
@@ -225,10 +228,18 @@ def test_make_participant_adds_the_example_and_the_stats_include_it(tmp_path):
              str(tmp_path / "none"), "--out", str(out))
     assert r.returncode == 0, r.stderr
     info = json.loads((out / "participants.json").read_text())
-    assert [p["id"] for p in info["real"]] == ["ex1", "p1", "p2", "p3", "p4", "p5"]
-    # the paper's comparison keeps to the paper's five participants
+    # the invented example is its own cohort, never pooled with the real participants
+    assert [p["id"] for p in info["real"]] == ["p1", "p2", "p3", "p4", "p5"]
+    assert [p["id"] for p in info["example"]] == ["ex1"]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["example"]["participants"] == ["ex1"]
+    assert summary["real"]["participants"] == ["p1", "p2", "p3", "p4", "p5"]
+    # the paper's comparison keeps to the paper's five participants, and says so
     paper = json.loads((out / "paper.json").read_text())
     assert paper["participants"] == ["p1", "p2", "p3", "p4", "p5"]
+    vs_run = json.loads((out / "paper_vs_run.json").read_text())
+    assert vs_run["other_participants"] == ["ex1"]
+    assert any("uses p1, p2, p3, p4, p5 only" in n for n in vs_run["notes"])
     assert abs(paper["paper_ttest"]["p"] - 0.899) < 1e-3
 
 

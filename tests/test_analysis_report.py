@@ -268,3 +268,32 @@ def test_long_tables_fold_and_long_text_columns_wrap_by_sentence(page):
     assert "<details>" in qa and "<td class=long>the keyposes 3 and 4" in qa
     paper = page.split('<section id="paper">')[1]
     assert "<details>" not in paper  # the comparison is never folded
+
+
+def test_an_added_example_is_its_own_cohort_and_an_absent_one_is_not_mentioned(tmp_path):
+    from _fixtures_analysis import EXAMPLE
+
+    from analysis.participants import add_participant
+
+    root = copy_paper(tmp_path / "participants")
+    add_participant(EXAMPLE, root, "ex1")
+    recorded = load_root(root, source=("real", "example"))
+    res = stats.compute([p for p in recorded if p.info.source == "real"], [],
+                        example=[p for p in recorded if p.info.source == "example"])
+    assert res["summary"]["example"]["participants"] == ["ex1"]
+    assert "ex1" not in res["summary"]["real"]["participants"]
+    assert set(res["outcomes"].query("participant == 'ex1'")["source"]) == {"example"}
+    rep = tmp_path / "reports"
+    stats.write(res, rep / "stats")
+    report.write_report(rep, rep / "r.html")
+    page = (rep / "r.html").read_text()
+    dataset = page.split('<section id="dataset">')[1].split("</section>")[0]
+    assert "Example (invented) participants (1)" in dataset
+    assert "not evidence of anything" in dataset
+    assert "Example (invented) participants: per task and mapping" in page
+    # without an example folder, no example cohort is shown and none is called missing
+    only = tmp_path / "only"
+    stats.write(stats.compute(load_root(PAPER_ROOT, source="real"), []), only / "stats")
+    report.write_report(only, only / "r.html")
+    page = (only / "r.html").read_text()
+    assert "Example" not in page and not [m for m in _missing(page) if "xample" in m]

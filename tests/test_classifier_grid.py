@@ -323,3 +323,11 @@ def test_study_summary_judges_both_findings_at_extra_seeds(setup):
     saved = json.loads((out / "tables" / "classifier_summary.json").read_text())
     assert saved["findings"]["per_protocol"]["episode"]["lrcn_beats_cnn"]["mean"] == \
         pytest.approx(f["per_protocol"]["episode"]["lrcn_beats_cnn"]["mean"])
+
+
+def test_table_captions_name_the_folds_that_ran():
+    from pipeline.classify.study import CAPTIONS, cv_words
+
+    assert cv_words(("episode", "person")) == "episode 2-fold CV, person-wise beside"
+    assert cv_words(("person",)) == "person-wise 2-fold CV"
+    assert "episode" not in CAPTIONS["cnn"].format(k=10, cv=cv_words(("person",)))

@@ -159,7 +159,8 @@ def test_a_live_source_that_stops_closes_the_partial_output(inputs, tmp_path, ca
     import pipeline.teleop.cli as cli
 
     frames = list(episode().frames())[:70]
-    monkeypatch.setattr(cli, "open_source", lambda args: ListSource(frames, stop_after=40))
+    monkeypatch.setattr(cli, "open_source",
+                        lambda args, episode: ListSource(frames, stop_after=40))
     out = tmp_path / "live.mcap"
     assert teleop(*base(inputs, out)) == 2
     one_line_error(capsys, "device disconnected after 40 frames", "closed and readable")
@@ -187,3 +188,42 @@ def test_device_option_runs_on_cpu_and_refuses_an_absent_device(inputs, tmp_path
     assert teleop(*base(inputs, tmp_path / "bad.mcap"), "--device", absent) == 2
     one_line_error(capsys, absent)
     assert not (tmp_path / "bad.mcap").exists()
+
+
+def _maps_folder(directory: Path, map_path: Path, participant: str = "syn01") -> Path:
+    maps = directory / "maps"
+    maps.mkdir(exist_ok=True)
+    (maps / map_path.name).write_bytes(map_path.read_bytes())
+    (maps / "index.json").write_text(json.dumps({"maps": {participant: {
+        "file": map_path.name, "accepted": True}}}))
+    return maps
+
+
+def test_with_maps_the_first_episode_whose_participant_has_a_map_is_replayed(
+        inputs, tmp_path, capsys):
+    from dataclasses import replace
+
+    from pipeline.episode import write_episode
+
+    ep = episode()
+    other = write_episode(tmp_path / "zz9_e1.mcap",
+                          replace(ep, meta=replace(ep.meta, participant="zz9")))
+    maps = _maps_folder(tmp_path, inputs["map"])
+    out = tmp_path / "run.mcap"
+    common = ["--maps", maps, "--classifier", inputs["model"], "--out", out]
+    assert teleop("--replay", other, inputs["episode"], *common) == 0
+    assert read_teleop_bag(out).meta["participant"] == "syn01"
+    # nobody of the episodes has a map: one line and exit 2, or with --skip-unmapped a
+    # one-line notice, exit 0 and nothing written
+    for f in tmp_path.glob("run.*"):
+        f.unlink()
+    capsys.readouterr()
+    assert teleop("--replay", other, *common) == 2
+    one_line_error(capsys, "no map of participant 'zz9'", "maps of syn01")
+    assert teleop("--replay", other, *common, "--skip-unmapped") == 0
+    assert "teleop: skipped: no map of participant 'zz9'" in capsys.readouterr().err
+    assert not out.exists() and not list(tmp_path.glob("run.*"))
+    # several episodes need --maps
+    assert teleop("--replay", other, inputs["episode"], "--map", inputs["map"], "--classifier",
+                  inputs["model"], "--out", out) == 2
+    one_line_error(capsys, "several episodes need --maps")

@@ -31,12 +31,17 @@ from pipeline.classify.tables import aggregate, rank, seqlen_table, top_table, w
 from pipeline.errors import UserError
 
 CAPTIONS = {
-    "cnn": "Top {k} CNNs of the grid (accuracy %, loss = cross-entropy; episode 2-fold CV, "
-           "person-wise beside)",
-    "lrcn": "Top {k} LRCNs of the grid (accuracy %, loss = cross-entropy; episode 2-fold CV, "
-            "person-wise beside)",
-    "seqlen": "Best LRCN at each sequence length (episode 2-fold CV, person-wise beside)",
+    "cnn": "Top {k} CNNs of the grid (accuracy %, loss = cross-entropy; {cv})",
+    "lrcn": "Top {k} LRCNs of the grid (accuracy %, loss = cross-entropy; {cv})",
+    "seqlen": "Best LRCN at each sequence length ({cv})",
 }
+
+
+def cv_words(protocols: tuple[str, ...] | list[str]) -> str:
+    """The folds a table's numbers come from, e.g. "episode 2-fold CV, person-wise beside"."""
+    first, *rest = protocols
+    words = f"{'person-wise' if first == 'person' else first} 2-fold CV"
+    return words + "".join(f", {'person-wise' if p == 'person' else p} beside" for p in rest)
 
 
 def _best(df: pd.DataFrame, configs: dict[str, ModelConfig], protocol: str = "episode"):
@@ -124,7 +129,7 @@ def run_study(prof: ClassifierProfile, families: tuple[str, ...], data: HandsDat
         frames[f].drop(columns=["cid"]).to_csv(tables / f"{f}_grid.csv", index=False,
                                                float_format="%.6g")
         write_table(top_table(frames[f], prof.protocols, prof.top), tables / f"{f}_top{prof.top}",
-                    CAPTIONS[f].format(k=prof.top))
+                    CAPTIONS[f].format(k=prof.top, cv=cv_words(prof.protocols)))
     for c in finals:
         rec = recs2[c.cid]
         fam = c.config.family
@@ -141,7 +146,8 @@ def run_study(prof: ClassifierProfile, families: tuple[str, ...], data: HandsDat
     if seq_cells:
         seq_df = seqlen_table(aggregate([recs2[c.cid] for c in seq_cells], prof.protocols),
                               prof.protocols)
-        write_table(seq_df, tables / "lrcn_seqlen", CAPTIONS["seqlen"])
+        write_table(seq_df, tables / "lrcn_seqlen",
+                    CAPTIONS["seqlen"].format(cv=cv_words(prof.protocols)))
 
     summary = summarize(prof, data, code, frames, by_id, best, seq_df, summary_models)
     summary["search"] = {"method": search, **({"halving": rungs} if rungs else {})}

@@ -82,7 +82,8 @@ def paper_targets(root: Path) -> dict[str, Any]:
     # duration of a task is its successful attempt's, as in analysis.stats.outcomes
     from study.folders import load_root, trials_frame
 
-    people = load_root(root, source="real")
+    people = [p for p in load_root(root, source=("real", "example"))  # an added example
+              if p.info.source == "real"]                             # is not a participant
     if not people:
         raise UserError(f"simulate fit: no paper participants under {root}; expected "
                         "dataset/participants/p1..p5 (docs/study.md)")

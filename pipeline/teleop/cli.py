@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from pipeline.atomic import write_json
+from pipeline.episode import open_episode
 from pipeline.errors import UserError
 from pipeline.teleop.components import load_mapping, load_streaming_classifier
 from pipeline.teleop.config import load_config
@@ -26,8 +27,9 @@ from study.vocabulary import mapping_name
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     src = p.add_mutually_exclusive_group(required=True)
-    src.add_argument("--replay", type=Path, metavar="EPISODE.mcap",
-                     help="replay a recorded 'hands' episode")
+    src.add_argument("--replay", type=Path, nargs="+", metavar="EPISODE.mcap",
+                     help="replay a recorded 'hands' episode; with --maps, several may be "
+                          "given and the first whose participant has a map is replayed")
     maps = p.add_mutually_exclusive_group(required=True)
     maps.add_argument("--map", type=Path, metavar="MAP.json",
                       help="participant's map file (python -m pipeline calibrate)")
@@ -47,11 +49,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     viz.add_argument("--spawn", action="store_true", help="also log to a live rerun viewer")
     p.add_argument("--force", action="store_true",
                    help="drive with a map whose calibration QA rejected it")
+    p.add_argument("--skip-unmapped", action="store_true",
+                   help="with --maps: when no replayed episode's participant has a map, say so "
+                        "in one line and exit 0 without writing (for Make)")
     p.add_argument("--out", type=Path, required=True, metavar="OUT.mcap", help="output bag")
     p.add_argument("--profile", default="quick", help="profile with the teleop section")
     p.add_argument("--device", choices=("auto", "cpu", "cuda", "mps"), default="auto",
                    help="where the classifier runs: auto (CUDA when torch sees it), cpu, cuda, "
                         "mps")
+
+
+def _participant(episode: Path) -> str:
+    return open_episode(episode, kind="hands").meta.participant
 
 
 def sidecar(out: Path, kind: str) -> Path:
@@ -63,12 +72,7 @@ def map_of(maps: Path, participant: str | None) -> Path:
     """The map file of ``participant`` in a calibrate ``--maps`` folder (listed in index.json)."""
     if not participant:
         raise UserError(f"--maps {maps}: the source names no participant; give --map FILE")
-    index = maps / "index.json"
-    try:
-        listed = json.loads(index.read_text(encoding="utf-8")).get("maps", {})
-    except (OSError, ValueError, AttributeError):
-        raise UserError(f"{index}: missing or unreadable; run python -m pipeline calibrate "
-                        f"--maps {maps} first") from None
+    listed = listed_maps(maps)
     if participant not in listed:
         raise UserError(f"{maps}: no map of participant {participant!r} (maps of "
                         f"{', '.join(sorted(listed)) or 'nobody'}); calibrate {participant} "
@@ -76,9 +80,35 @@ def map_of(maps: Path, participant: str | None) -> Path:
     return maps / str(listed[participant]["file"])
 
 
-def open_source(args: argparse.Namespace) -> FrameSource:
+def listed_maps(maps: Path) -> dict[str, Any]:
+    """participant -> map entry of a calibrate ``--maps`` folder's index.json."""
+    index = maps / "index.json"
+    try:
+        listed = json.loads(index.read_text(encoding="utf-8")).get("maps", {})
+    except (OSError, ValueError, AttributeError):
+        raise UserError(f"{index}: missing or unreadable; run python -m pipeline calibrate "
+                        f"--maps {maps} first") from None
+    return listed if isinstance(listed, dict) else {}
+
+
+def choose_replay(episodes: list[Path], maps: Path | None) -> Path | None:
+    """The episode to replay: the only one given, or with ``maps`` the first whose
+    participant has a map (None when none has)."""
+    if maps is None:
+        if len(episodes) > 1:
+            raise UserError("--replay: several episodes need --maps (the first with a map "
+                            "of its participant is replayed); with --map give one")
+        return episodes[0]
+    listed = listed_maps(maps)
+    for path in episodes:
+        if _participant(path) in listed:
+            return path
+    return None
+
+
+def open_source(args: argparse.Namespace, episode: Path) -> FrameSource:
     """The frame source the arguments ask for (a live driver would be chosen here)."""
-    return ReplaySource(args.replay, realtime=args.realtime, speed=args.speed)
+    return ReplaySource(episode, realtime=args.realtime, speed=args.speed)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -87,7 +117,17 @@ def run(args: argparse.Namespace) -> int:
     cfg = load_config(args.profile)
     which = mapping_name(args.mapping, "--mapping") if args.mapping else cfg.mapping
     # everything that can be refused is checked before the first frame
-    source = open_source(args)
+    episode = choose_replay(args.replay, args.maps)
+    if episode is None:  # with --maps: no episode's participant has a map
+        who = sorted({_participant(p) for p in args.replay})
+        why = (f"no map of participant {', '.join(map(repr, who))} in {args.maps} (maps of "
+               f"{', '.join(sorted(listed_maps(args.maps))) or 'nobody'})")
+        if not args.skip_unmapped:
+            raise UserError(f"{why}; calibrate {who[0] if len(who) == 1 else 'one of them'} "
+                            "first")
+        print(f"teleop: skipped: {why}", file=sys.stderr)
+        return 0
+    source = open_source(args, episode)
     if args.map is None:
         args.map = map_of(args.maps, source.participant)
     classifier = load_streaming_classifier(args.classifier, cfg, device=args.device)
