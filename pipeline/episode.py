@@ -289,10 +289,7 @@ class _Messages:
         self._identity = self.t["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0)
 
     def header(self, ns: int) -> Any:
-        sec, nanosec = divmod(int(ns), 1_000_000_000)
-        return self.t["std_msgs/msg/Header"](
-            stamp=self.t["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec),
-            frame_id=FRAME_ID)
+        return rosmsg.header_msg(ns, FRAME_ID)
 
     def pose_array(self, hdr: Any, joints: np.ndarray) -> Any:
         """joints: (25, 3) float metres (NaN = not tracked) -> PoseArray, identity rotations."""

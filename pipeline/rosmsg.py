@@ -81,6 +81,15 @@ def types() -> Any:
     return _typestore().types
 
 
+def header_msg(ns: int, frame_id: str) -> Any:
+    """std_msgs/Header message object (:func:`types`) stamped ``ns`` nanoseconds."""
+    t = types()
+    sec, nanosec = divmod(int(ns), 1_000_000_000)
+    return t["std_msgs/msg/Header"](stamp=t["builtin_interfaces/msg/Time"](sec=sec,
+                                                                          nanosec=nanosec),
+                                    frame_id=frame_id)
+
+
 def serialize(msg: Any, datatype: str) -> bytes | memoryview:
     """CDR bytes of a rosbags message object of ``datatype`` (one of MSGDEFS)."""
     return _typestore().serialize_cdr(msg, datatype)

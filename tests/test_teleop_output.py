@@ -89,7 +89,7 @@ def test_bag_values_are_the_loop_decisions(written):
     np.testing.assert_array_equal(bag.flags, [s.flags for s in steps])
     assert bag.target_frame_ids == {"base_link"}
     assert bag.joint_names == {("finger_joint",)}
-    assert bag.orientations == {tuple(POINTING_DOWN[k] for k in "xyzw")}
+    assert bag.orientations == {POINTING_DOWN}  # (x, y, z, w)
     # a half turn about x points the tool's z axis along -Z of the base
     x, y, z, w = next(iter(bag.orientations))
     rz = np.array([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)])

@@ -29,7 +29,6 @@ from typing import IO, Any, Final
 import numpy as np
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
-from mcap_ros2.writer import Writer as Ros2Writer
 
 from pipeline import rosmsg
 from pipeline.errors import UserError
@@ -54,7 +53,7 @@ TOPIC_TYPES: Final[dict[str, str]] = {
 BASE_FRAME: Final[str] = "base_link"
 #: Gripper pointing down: tool z axis along -Z of the base, i.e. a half turn about base X
 #: (geometry_msgs/Quaternion x, y, z, w).
-POINTING_DOWN: Final[dict[str, float]] = {"x": 1.0, "y": 0.0, "z": 0.0, "w": 0.0}
+POINTING_DOWN: Final[tuple[float, float, float, float]] = (1.0, 0.0, 0.0, 0.0)
 #: Robotiq 2F-85 finger joint (ros-industrial robotiq_2f_85 URDF: ``finger_joint``, limits 0 .. 0.8
 #: rad, 0 = fully open). The Robotiq register scale is 0 (open) .. 255 (closed); see docs/teleop.md.
 FINGER_JOINT: Final[str] = "finger_joint"
@@ -62,10 +61,21 @@ FINGER_OPEN_RAD: Final[float] = 0.0
 FINGER_CLOSED_RAD: Final[float] = 0.8
 
 
-def _pose(ns: int, xyz: np.ndarray) -> dict[str, Any]:
-    return {"header": rosmsg.header(ns, BASE_FRAME),
-            "pose": {"position": {"x": float(xyz[0]), "y": float(xyz[1]), "z": float(xyz[2])},
-                     "orientation": POINTING_DOWN}}
+def _pose(ns: int, xyz: np.ndarray) -> Any:
+    t = rosmsg.types()
+    x, y, z, w = POINTING_DOWN
+    return t["geometry_msgs/msg/PoseStamped"](
+        header=rosmsg.header_msg(ns, BASE_FRAME),
+        pose=t["geometry_msgs/msg/Pose"](
+            position=t["geometry_msgs/msg/Point"](x=float(xyz[0]), y=float(xyz[1]),
+                                                  z=float(xyz[2])),
+            orientation=t["geometry_msgs/msg/Quaternion"](x=x, y=y, z=z, w=w)))
+
+
+def _finger(ns: int, position_rad: float) -> Any:
+    return rosmsg.types()["sensor_msgs/msg/JointState"](
+        header=rosmsg.header_msg(ns, BASE_FRAME), name=[FINGER_JOINT],
+        position=np.array([position_rad]), velocity=np.zeros(0), effort=np.zeros(0))
 
 
 class TeleopBagWriter:
@@ -85,7 +95,7 @@ class TeleopBagWriter:
         self.chunk_size = chunk_size
         self._stack = contextlib.ExitStack()
         self._fh: IO[bytes] | None = None
-        self._writer: Ros2Writer | None = None
+        self._writer: rosmsg.CdrWriter | None = None
         self.n_written = 0
 
     def __enter__(self) -> TeleopBagWriter:
@@ -93,30 +103,23 @@ class TeleopBagWriter:
 
         tmp = self._stack.enter_context(atomic_path(self.path, suffix=".mcap"))
         self._fh = self._stack.enter_context(open(tmp, "wb"))
-        self._writer = Ros2Writer(self._fh, chunk_size=self.chunk_size)
-        # sorted: schema ids follow the names, not set order (which varies with the string
-        # hash seed), so the same run writes the same bytes, as episodes do
-        self._schemas = {t: self._writer.register_msgdef(t, rosmsg.MSGDEFS[t])
-                         for t in sorted(set(TOPIC_TYPES.values()))}
+        # schemas in sorted order, so the same run writes the same bytes, as episodes do;
+        # compression as mcap-ros2-support's writer had it (zstd)
+        self._writer = rosmsg.CdrWriter(self._fh, TOPIC_TYPES, self.chunk_size)
         return self
 
     def write(self, step: Step) -> None:
-        w, sc, ns, seq = self._writer, self._schemas, step.stamp_ns, step.index
+        w, ns, seq = self._writer, step.stamp_ns, step.index
         if w is None:
             raise RuntimeError("TeleopBagWriter.write outside its with-block")
         if step.target is not None:
-            w.write_message(TOPIC_TARGET, sc[TOPIC_TYPES[TOPIC_TARGET]], _pose(ns, step.target),
-                            log_time=ns, publish_time=ns, sequence=seq)
+            w.write(TOPIC_TARGET, _pose(ns, step.target), ns, seq)
         if step.mapped is not None:
-            w.write_message(TOPIC_MAPPED, sc[TOPIC_TYPES[TOPIC_MAPPED]], _pose(ns, step.mapped),
-                            log_time=ns, publish_time=ns, sequence=seq)
-        pos = FINGER_CLOSED_RAD if step.closed else FINGER_OPEN_RAD
-        w.write_message(TOPIC_GRIPPER, sc[TOPIC_TYPES[TOPIC_GRIPPER]],
-                        {"header": rosmsg.header(ns, BASE_FRAME), "name": [FINGER_JOINT],
-                         "position": [pos], "velocity": [], "effort": []},
-                        log_time=ns, publish_time=ns, sequence=seq)
-        w.write_message(TOPIC_FLAGS, sc[TOPIC_TYPES[TOPIC_FLAGS]], {"data": int(step.flags)},
-                        log_time=ns, publish_time=ns, sequence=seq)
+            w.write(TOPIC_MAPPED, _pose(ns, step.mapped), ns, seq)
+        w.write(TOPIC_GRIPPER, _finger(ns, FINGER_CLOSED_RAD if step.closed else
+                                       FINGER_OPEN_RAD), ns, seq)
+        w.write(TOPIC_FLAGS, rosmsg.types()["std_msgs/msg/UInt8"](data=int(step.flags)), ns,
+                seq)
         self.n_written += 1
 
     def finish(self, summary: dict[str, Any] | None = None) -> Path:
