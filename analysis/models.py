@@ -47,9 +47,23 @@ def mixed_model(out: pd.DataFrame) -> dict[str, Any]:
     d["task"] = pd.Categorical(d["task"].astype(int))
     formula = "per_atm ~ C(mapping, Treatment('NA-PM')) * C(task)"
     model = smf.mixedlm(formula, d, groups=d["participant"])
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # convergence chatter on tiny cohorts
-        fit = model.fit(reml=True, method=["lbfgs", "powell"])
+    fit, failures = None, []
+    # one optimiser at a time: statsmodels tries the next one only when a fit does not
+    # converge, not when it raises (a participant variance at zero can make the REML
+    # score's matrix singular on the way)
+    for method in ("lbfgs", "powell", "nm"):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # convergence chatter on tiny cohorts
+            try:
+                fit = model.fit(reml=True, method=method)
+            except (np.linalg.LinAlgError, ValueError) as exc:
+                failures.append(f"{method}: {exc}")
+                continue
+        if fit.converged:
+            break
+    if fit is None:
+        return {"status": "not fitted", "reason": "the mixed model could not be fitted ("
+                + "; ".join(failures) + ")", "n_obs": int(len(d))}
     ci = fit.conf_int()
     names = list(fit.fe_params.index)
     fixed = {n: {"coef": _f(fit.fe_params[n]), "se": _f(fit.bse_fe[n]),
@@ -68,7 +82,7 @@ def mixed_model(out: pd.DataFrame) -> dict[str, Any]:
     eff = float(np.squeeze(test.effect))
     se = float(np.squeeze(test.sd))
     return {"status": "ok", "formula": formula + " + (1 | participant)",
-            "method": "statsmodels MixedLM, REML", "n_obs": int(len(d)),
+            "method": f"statsmodels MixedLM, REML ({method})", "n_obs": int(len(d)),
             "n_participants": int(n_people), "converged": bool(fit.converged),
             "fixed": fixed,
             "participant_var": _f(fit.cov_re.iloc[0, 0]), "residual_var": _f(fit.scale),
@@ -98,7 +112,12 @@ def ordinal_models(likert: pd.DataFrame) -> dict[str, Any]:
         exog = pd.DataFrame({"tps": (sub["mapping"] == TPS).astype(float).to_numpy()})
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            fit = OrderedModel(endog, exog, distr="logit").fit(method="bfgs", disp=False)
+            try:
+                fit = OrderedModel(endog, exog, distr="logit").fit(method="bfgs", disp=False)
+            except (np.linalg.LinAlgError, ValueError) as exc:
+                res["questions"][q] = {"status": "not fitted",
+                                       "reason": f"the ordinal model could not be fitted ({exc})"}
+                continue
         b, se = float(fit.params["tps"]), float(fit.bse["tps"])
         res["questions"][q] = {"status": "ok", "n": int(len(sub)), "levels": levels,
                                "log_odds_tps": _f(b), "se": _f(se),
@@ -127,6 +146,10 @@ def models_section(outs: dict[str, pd.DataFrame], likert: dict[str, pd.DataFrame
     return res
 
 
+def _g(x: float | None) -> str:
+    return "n/a" if x is None else f"{x:.3g}"
+
+
 def report_tables(doc: dict[str, Any] | None, label: str) -> list[tuple[str, pd.DataFrame, str]]:
     """(title, table, caption) of one source's models.json section, for the report."""
     if not doc or doc.get("status") != "ok":
@@ -143,7 +166,10 @@ def report_tables(doc: dict[str, Any] | None, label: str) -> list[tuple[str, pd.
                     pd.DataFrame(rows).round(4),
                     f"{mm['formula']}; {mm['method']}; n = {mm['n_obs']} timed successes of "
                     f"{mm['n_participants']} participants; participant variance "
-                    f"{mm['participant_var']:.3g}, residual {mm['residual_var']:.3g}"))
+                    f"{_g(mm['participant_var'])}, residual {_g(mm['residual_var'])}"))
+    else:
+        out.append((f"{label} participants: mixed model of s per atomic movement",
+                    pd.DataFrame([{"status": mm["status"], "reason": mm["reason"]}]), ""))
     od = doc["ordinal"]
     if od["status"] == "ok":
         rows = [{"question": q, **({k: v[k] for k in ("n", "log_odds_tps", "se", "p",

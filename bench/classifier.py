@@ -24,7 +24,11 @@ the ingested dataset:
   trained and timed for the same fixed fraction of an epoch in one shuffled run;
 - ``paper_profile_projected_hours`` (full grid) and ``paper_profile_projected_hours_halving``
   (successive halving): every cell of the paper profile costed by that model, over 2
-  workers at the measured grid speed-up.
+  workers at the measured grid speed-up;
+- ``paper_profile_floor_hours_at_peak``: the full grid's multiply-accumulates
+  (``paper_profile_grid_tera_macs``, training as 3x the forward pass) at the fp32 rate of a
+  large matrix product on one thread (``peak_gflops_1core``) on both cores: no exact
+  implementation of the full grid runs faster on this machine.
 
 Results are written after each part (a long run on a busy machine keeps what it measured).
 Writes ``bench/results/classifier.json`` (flat).
@@ -308,9 +312,26 @@ def cost_model_checked(data, prof, probes: int, checks: int, batches: int) -> di
             "projection_measured_s": float(m.sum()), "projection_projected_s": float(p.sum())}
 
 
-def projected_paper_hours(data, prof, model, speedup_2v1: float) -> dict[str, float]:
-    """Paper-profile wall time (full grid and successive halving) from the cost model."""
+def peak_gflops(size: int = 1024, repeats: int = 5) -> float:
+    """fp32 GFLOP/s of a large matrix product on this process's one thread: the rate no
+    convolution of the grid can beat on this core (the arithmetic floor below)."""
+    a, b = torch.randn(size, size), torch.randn(size, size)
+    a @ b
+    best = float("inf")
+    for _ in range(repeats):
+        t = time.perf_counter()
+        a @ b
+        best = min(best, time.perf_counter() - t)
+    return 2.0 * size ** 3 / best / 1e9
+
+
+def projected_paper_hours(data, prof, model, speedup_2v1: float,
+                          gflops_1core: float | None = None) -> dict[str, float]:
+    """Paper-profile wall time (full grid and successive halving) from the cost model, and
+    the full grid's arithmetic floor: its multiply-accumulates (training counted as 3x the
+    forward pass: forward, input and weight gradients) at ``gflops_1core`` on every core."""
     sizes: dict[tuple, tuple[int, int]] = {}  # (protocol, fold, n) -> (train, test) windows
+    macs = {"full": 0.0}
 
     def fold_sizes(protocol: str, fold: int, n: int) -> tuple[int, int]:
         if (protocol, fold, n) not in sizes:
@@ -323,6 +344,9 @@ def projected_paper_hours(data, prof, model, speedup_2v1: float) -> dict[str, fl
         n_tr = min(n_tr, train.windows_per_epoch or n_tr)
         per_tr = max(float(cost_features(cfg, train.block) @ model["train"]), 1e-7)
         per_ev = max(float(eval_features(cfg) @ model["eval"]), 1e-8)
+        if epochs is None:  # the full grid's cells (halving rungs are costed separately)
+            macs["full"] += (3.0 * float(cost_features(cfg, train.block)[1:].sum())
+                             * train.epochs * n_tr + float(eval_features(cfg)[1:].sum()) * n_te)
         return per_tr * (epochs or train.epochs) * n_tr + per_ev * n_te
 
     def config_cost(cfg, grid, protocols, epochs=None) -> float:
@@ -359,7 +383,14 @@ def projected_paper_hours(data, prof, model, speedup_2v1: float) -> dict[str, fl
                   * grid.train.epochs * min(n_all, grid.train.windows_per_epoch or n_all))
         full += extra
         halving += extra
-    return {"paper_profile_projected_hours": full / speedup_2v1 / 3600.0,
+    floor = {}
+    if gflops_1core:
+        cores = 2
+        floor = {"peak_gflops_1core": gflops_1core,
+                 "paper_profile_grid_tera_macs": macs["full"] / 1e12,
+                 "paper_profile_floor_hours_at_peak":
+                     2.0 * macs["full"] / (gflops_1core * 1e9 * cores) / 3600.0}
+    return {**floor, "paper_profile_projected_hours": full / speedup_2v1 / 3600.0,
             "paper_profile_projected_hours_halving": halving / speedup_2v1 / 3600.0,
             "paper_profile_cells": n_cells,
             "paper_profile_worker_hours": full / 3600.0,
@@ -399,7 +430,8 @@ def main() -> None:
     model = checked.pop("model")
     section({"cost_model_train": [float(v) for v in model["train"]],
              "cost_model_eval": [float(v) for v in model["eval"]], **checked})
-    section(projected_paper_hours(data, prof, model, float(res["grid_speedup_2v1"])))
+    section(projected_paper_hours(data, prof, model, float(res["grid_speedup_2v1"]),
+                                  peak_gflops()))
     section({"train_frames_per_s_cnn": train_throughput(data, PAPER_CNN, windows=1024)})
     section(channels_last_ratio(data, block))
     section(inference_batches(data))

@@ -53,3 +53,26 @@ def test_real_participants_without_likert_say_so():
     assert "publishes no Likert" in doc["real"]["ordinal"]["reason"]
     titles = [t for t, _, _ in report_tables(doc["real"], "Real")]
     assert any("mixed model" in t for t in titles)
+
+
+def test_an_optimiser_that_raises_gives_way_to_the_next_and_all_failing_is_said(monkeypatch):
+    from statsmodels.regression.mixed_linear_model import MixedLM
+
+    real_fit = MixedLM.fit
+
+    def singular_lbfgs(self, *args, method=None, **kwargs):
+        if method == "lbfgs":
+            raise np.linalg.LinAlgError("Singular matrix")
+        return real_fit(self, *args, method=method, **kwargs)
+
+    monkeypatch.setattr(MixedLM, "fit", singular_lbfgs)
+    res = mixed_model(_outcomes(0.7))
+    assert res["status"] == "ok" and "lbfgs" not in res["method"]
+    assert res["mapping_effect"]["ci95"][0] < 0.7 < res["mapping_effect"]["ci95"][1]
+
+    def always_singular(self, *args, **kwargs):
+        raise np.linalg.LinAlgError("Singular matrix")
+
+    monkeypatch.setattr(MixedLM, "fit", always_singular)
+    res = mixed_model(_outcomes(0.7))
+    assert res["status"] == "not fitted" and "Singular matrix" in res["reason"]
