@@ -14,7 +14,10 @@ class MujocoConfig:
     the study's timings, which come from the participant model.
     """
 
-    substeps: int = 8  # MuJoCo steps per 30 Hz frame: timestep = 1 / (30 * substeps) = 4.2 ms
+    # MuJoCo steps per 30 Hz frame: timestep = 1 / (30 * substeps) = 1.4 ms. At 8 (4.2 ms) a
+    # pad landing on a cube's edge flung it tens of centimetres (the pads' stiff contact
+    # resolved over too few steps); failures fell with the step up to 24 and no further
+    substeps: int = 24
     iterations: int = 20  # Newton solver iterations per step (converges in 2-5 here)
     ls_iterations: int = 6  # line-search iterations of the solver
     arm_kp: float = 4000.0  # Nm/rad of the joint position actuators (a stiff servo)
