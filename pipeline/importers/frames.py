@@ -1,9 +1,10 @@
 """Depth frames decoded on demand, a few frames ahead of the episode writer.
 
 The importer keeps the bag's messages (raw or PNG bytes, as recorded) and decodes each
-depth image only when the writer asks for it, in a worker thread that runs ahead: PNG
-decoding (OpenCV) and the writer's zstd compression both release the GIL, so the two
-overlap instead of adding up, and a long recording is never held decoded in memory.
+depth image only when the writer asks for it, in worker threads that run ahead: PNG
+decoding (OpenCV) releases the GIL, as do the writer's file writes and chunk compression,
+so decoding and writing overlap instead of adding up, and a long recording is never held
+decoded in memory.
 """
 
 from __future__ import annotations
