@@ -75,17 +75,20 @@ def test_ingest_with_no_valid_frame_exits_2_and_writes_nothing(tmp_path):
 
 def test_calibrate_index_lists_exactly_this_runs_maps(tmp_path):
     cal, maps = tmp_path / "cal", tmp_path / "maps"
-    r = run("pipeline", "calibration-synth", "--out", str(cal), "--people", "2", "--jobs", "1")
+    r = run("pipeline", "calibration-synth", "--out", str(cal), "--people", "2", "--jobs", "1",
+            "--no-hand-prompts")  # the index is about maps; hand prompts cost 30 s
     assert r.returncode == 0, r.stderr
     r = run("pipeline", "calibrate", str(cal), "--maps", str(maps), "--exit-zero")
     assert r.returncode == 0, r.stderr
     first = json.loads((maps / "index.json").read_text())["maps"]
     assert len(first) == 2
     one = sorted(cal.glob(f"{sorted(first)[0]}_*.mcap"))
+    dropped = maps / f"{sorted(first)[1]}.hand.json"  # a hand calibration of an earlier run
+    dropped.write_text("{}")
     r = run("pipeline", "calibrate", *map(str, one), "--maps", str(maps), "--exit-zero")
     assert r.returncode == 0, r.stderr
     second = json.loads((maps / "index.json").read_text())["maps"]
     assert sorted(second) == sorted(first)[:1]
     assert sorted(p.stem for p in maps.glob("*.json") if p.name != "index.json"
                   and not p.name.endswith(".hand.json")) == sorted(second)
-    assert {p.name.split(".")[0] for p in maps.glob("*.hand.json")} <= set(second)
+    assert not dropped.exists()  # the dropped participant's hand calibration went too

@@ -24,6 +24,7 @@ from __future__ import annotations
 import argparse
 import ast
 import sys
+from functools import cache
 from pathlib import Path
 from typing import Final
 
@@ -49,12 +50,25 @@ def _module_name(root: Path, path: Path) -> str:
     return ".".join(parts)
 
 
-def imported_names(path: Path, module: str) -> set[str]:
+@cache
+def _scan(path: Path) -> tuple[tuple[ast.Import | ast.ImportFrom, ...], frozenset[str]]:
+    """A module's import statements and string constants, from one walk of its tree (each
+    file is parsed and walked once, however many stages import it)."""
+    imports, strings = [], set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"), filename=str(path))):
+        if isinstance(node, ast.Import | ast.ImportFrom):
+            imports.append(node)
+        elif isinstance(node, ast.Constant) and isinstance(node.value, str):
+            strings.add(node.value)
+    return tuple(imports), frozenset(strings)
+
+
+@cache
+def imported_names(path: Path, module: str) -> frozenset[str]:
     """Absolute names of the modules ``path`` imports (``from x import y`` gives x and x.y)."""
-    tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
     is_pkg = path.name == "__init__.py"
     names: set[str] = set()
-    for node in ast.walk(tree):
+    for node in _scan(path)[0]:
         if isinstance(node, ast.Import):
             names.update(a.name for a in node.names)
         elif isinstance(node, ast.ImportFrom):
@@ -67,7 +81,7 @@ def imported_names(path: Path, module: str) -> set[str]:
                 base = node.module or ""
             names.add(base)
             names.update(f"{base}.{a.name}" for a in node.names if a.name != "*")
-    return names
+    return frozenset(names)
 
 
 def closure(root: Path, starts: list[str]) -> set[Path]:
@@ -102,11 +116,9 @@ def closure(root: Path, starts: list[str]) -> set[Path]:
     return seen
 
 
-def string_literals(path: Path) -> set[str]:
+def string_literals(path: Path) -> frozenset[str]:
     """Every string constant of a module (file names it reads are among them)."""
-    tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
-    return {n.value for n in ast.walk(tree) if isinstance(n, ast.Constant)
-            and isinstance(n.value, str)}
+    return _scan(path)[1]
 
 
 def package_data(root: Path, files: set[Path]) -> set[Path]:
