@@ -47,7 +47,7 @@ def mixed_model(out: pd.DataFrame) -> dict[str, Any]:
     d["task"] = pd.Categorical(d["task"].astype(int))
     formula = "per_atm ~ C(mapping, Treatment('NA-PM')) * C(task)"
     model = smf.mixedlm(formula, d, groups=d["participant"])
-    fit, failures = None, []
+    fit, used, failures = None, "", []
     # one optimiser at a time: statsmodels tries the next one only when a fit does not
     # converge, not when it raises (a participant variance at zero can make the REML
     # score's matrix singular on the way)
@@ -55,7 +55,7 @@ def mixed_model(out: pd.DataFrame) -> dict[str, Any]:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # convergence chatter on tiny cohorts
             try:
-                fit = model.fit(reml=True, method=method)
+                fit, used = model.fit(reml=True, method=method), method
             except (np.linalg.LinAlgError, ValueError) as exc:
                 failures.append(f"{method}: {exc}")
                 continue
@@ -82,7 +82,7 @@ def mixed_model(out: pd.DataFrame) -> dict[str, Any]:
     eff = float(np.squeeze(test.effect))
     se = float(np.squeeze(test.sd))
     return {"status": "ok", "formula": formula + " + (1 | participant)",
-            "method": f"statsmodels MixedLM, REML ({method})", "n_obs": int(len(d)),
+            "method": f"statsmodels MixedLM, REML ({used})", "n_obs": int(len(d)),
             "n_participants": int(n_people), "converged": bool(fit.converged),
             "fixed": fixed,
             "participant_var": _f(fit.cov_re.iloc[0, 0]), "residual_var": _f(fit.scale),

@@ -47,20 +47,9 @@ MSGDEFS: Final[dict[str, str]] = {
 }
 
 
-def stamp(ns: int) -> dict[str, int]:
-    """Nanoseconds -> builtin_interfaces/Time dict."""
-    return {"sec": int(ns // 1_000_000_000), "nanosec": int(ns % 1_000_000_000)}
-
-
 def stamp_ns(msg_stamp: Any) -> int:
     """builtin_interfaces/Time (decoded object) -> nanoseconds."""
     return int(msg_stamp.sec) * 1_000_000_000 + int(msg_stamp.nanosec)
-
-
-def header(ns: int, frame_id: str) -> dict[str, Any]:
-    """std_msgs/Header dict."""
-    return {"stamp": stamp(ns), "frame_id": frame_id}
-
 
 # ----------------------------------------------------------------------------- writing
 

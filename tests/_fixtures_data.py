@@ -29,10 +29,16 @@ def small_episode(n_frames: int = 12, person: int = 0, index: int = 0) -> tuple[
     return generate_episode(people[person], index, SynthConfig(), n_frames=n_frames)
 
 
+def header_dict(ns: int, frame_id: str) -> dict:
+    """std_msgs/Header as mcap-ros2-support's encoder takes it."""
+    return {"stamp": {"sec": int(ns // 1_000_000_000), "nanosec": int(ns % 1_000_000_000)},
+            "frame_id": frame_id}
+
+
 def camera_info_dict(intr: Intrinsics, ns: int) -> dict:
     """CameraInfo as mcap-ros2-support's encoder takes it (a writer independent of ours)."""
     k = intr.k_matrix()
-    return {"header": rosmsg.header(ns, "kinect_depth"), "height": intr.height,
+    return {"header": header_dict(ns, "kinect_depth"), "height": intr.height,
             "width": intr.width, "distortion_model": "plumb_bob", "d": [0.0] * 5, "k": k,
             "r": [1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0],
             "p": [k[0], 0.0, k[2], 0.0, 0.0, k[4], k[5], 0.0, 0.0, 0.0, 1.0, 0.0],
@@ -59,7 +65,7 @@ def write_raw_bag(path: Path, *, n: int = 4, encoding: str = "16UC1", width: int
             w.write_message(TOPIC_CAMERA_INFO, sch["sensor_msgs/msg/CameraInfo"],
                             camera_info_dict(KINECT_V2, stamps[0]), log_time=stamps[0])
         for ns in stamps:
-            hdr = rosmsg.header(ns, "kinect_depth")
+            hdr = header_dict(ns, "kinect_depth")
             if TOPIC_JOINTS in topics:
                 poses = [{"position": {"x": 0.1, "y": 0.0, "z": 2.0},
                           "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}] * n_joints

@@ -73,18 +73,26 @@ class Bag:
         topics = [t for t in dict.fromkeys(topics) if t not in self._read]
         if not topics:
             return
-        conns = [c for c in self.reader.connections if c.topic in topics]
         read: dict[str, list[tuple[int, Any]]] = {t: [] for t in topics}
+        for topic, stamp, msg in self._decoded(topics):
+            read[topic].append((stamp, msg))
+        self._read.update(read)
+
+    def _decoded(self, topics: Sequence[str]) -> Iterator[tuple[str, int, Any]]:
+        """(topic, header stamp ns, decoded message) of ``topics`` in bag order; a message
+        that does not decode is one :class:`ImportFailure` naming its topic."""
+        conns = [c for c in self.reader.connections if c.topic in topics]
         topic = topics[0]
         try:
             for conn, log_time, raw in self.reader.messages(connections=conns):
                 topic = conn.topic
                 msg = self.reader.deserialize(raw, conn.msgtype)
-                read[topic].append((stamp_ns(msg, log_time), msg))
+                yield topic, stamp_ns(msg, log_time), msg
+        except ImportFailure:
+            raise
         except Exception as exc:
             raise ImportFailure(f"{self.name}: cannot decode {topic} ({_one_line(exc)})"
                                 ) from None
-        self._read.update(read)
 
     def __enter__(self) -> Bag:
         return self
@@ -105,16 +113,8 @@ class Bag:
         if topic in self._read:
             yield from self._read[topic]
             return
-        conns = [c for c in self.reader.connections if c.topic == topic]
-        try:
-            for conn, log_time, raw in self.reader.messages(connections=conns):
-                msg = self.reader.deserialize(raw, conn.msgtype)
-                yield stamp_ns(msg, log_time), msg
-        except ImportFailure:
-            raise
-        except Exception as exc:
-            raise ImportFailure(f"{self.name}: cannot decode {topic} ({_one_line(exc)})"
-                                ) from None
+        for _, stamp, msg in self._decoded((topic,)):
+            yield stamp, msg
 
     def raw_messages(self, topic: str) -> Iterator[tuple[Any, int, bytes]]:
         """(connection, bag time ns, serialised bytes) of ``topic`` (no decoding)."""

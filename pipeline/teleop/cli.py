@@ -68,11 +68,12 @@ def sidecar(out: Path, kind: str) -> Path:
     return out.with_name(f"{out.stem}.{kind}.json")
 
 
-def map_of(maps: Path, participant: str | None) -> Path:
-    """The map file of ``participant`` in a calibrate ``--maps`` folder (listed in index.json)."""
+def map_of(maps: Path, participant: str | None, listed: dict[str, Any] | None = None) -> Path:
+    """The map file of ``participant`` in a calibrate ``--maps`` folder (listed in index.json;
+    ``listed``: that index, already read)."""
     if not participant:
         raise UserError(f"--maps {maps}: the source names no participant; give --map FILE")
-    listed = listed_maps(maps)
+    listed = listed_maps(maps) if listed is None else listed
     if participant not in listed:
         raise UserError(f"{maps}: no map of participant {participant!r} (maps of "
                         f"{', '.join(sorted(listed)) or 'nobody'}); calibrate {participant} "
@@ -91,15 +92,14 @@ def listed_maps(maps: Path) -> dict[str, Any]:
     return listed if isinstance(listed, dict) else {}
 
 
-def choose_replay(episodes: list[Path], maps: Path | None) -> Path | None:
-    """The episode to replay: the only one given, or with ``maps`` the first whose
-    participant has a map (None when none has)."""
-    if maps is None:
+def choose_replay(episodes: list[Path], listed: dict[str, Any] | None) -> Path | None:
+    """The episode to replay: the only one given, or with ``listed`` (a ``--maps`` index) the
+    first whose participant has a map (None when none has)."""
+    if listed is None:
         if len(episodes) > 1:
             raise UserError("--replay: several episodes need --maps (the first with a map "
                             "of its participant is replayed); with --map give one")
         return episodes[0]
-    listed = listed_maps(maps)
     for path in episodes:
         if _participant(path) in listed:
             return path
@@ -117,11 +117,12 @@ def run(args: argparse.Namespace) -> int:
     cfg = load_config(args.profile)
     which = mapping_name(args.mapping, "--mapping") if args.mapping else cfg.mapping
     # everything that can be refused is checked before the first frame
-    episode = choose_replay(args.replay, args.maps)
+    listed = listed_maps(args.maps) if args.maps is not None else None
+    episode = choose_replay(args.replay, listed)
     if episode is None:  # with --maps: no episode's participant has a map
         who = sorted({_participant(p) for p in args.replay})
         why = (f"no map of participant {', '.join(map(repr, who))} in {args.maps} (maps of "
-               f"{', '.join(sorted(listed_maps(args.maps))) or 'nobody'})")
+               f"{', '.join(sorted(listed)) or 'nobody'})")
         if not args.skip_unmapped:
             raise UserError(f"{why}; calibrate {who[0] if len(who) == 1 else 'one of them'} "
                             "first")
@@ -129,7 +130,7 @@ def run(args: argparse.Namespace) -> int:
         return 0
     source = open_source(args, episode)
     if args.map is None:
-        args.map = map_of(args.maps, source.participant)
+        args.map = map_of(args.maps, source.participant, listed)
     classifier = load_streaming_classifier(args.classifier, cfg, device=args.device)
     loaded = load_mapping(args.map, which, force=args.force, profile=args.profile)
     if source.participant and source.participant != loaded.participant:
