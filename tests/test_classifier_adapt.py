@@ -53,10 +53,10 @@ def test_prompt_mask_skips_the_reaction_after_each_prompt():
 
 
 def test_gripper_band_moves_with_the_threshold():
-    g = gripper_for(GripperConfig(close_above=0.6, open_below=0.4), 0.7)
+    g = gripper_for(GripperConfig(close_above=0.6, open_below=0.4, debounce_frames=5), 0.7)
     assert g.close_above == pytest.approx(0.8) and g.open_below == pytest.approx(0.6)
     assert g.decision_threshold == pytest.approx(0.7)
-    assert g.debounce_frames == 3
+    assert g.debounce_frames == 5
 
 
 def test_too_few_prompted_frames_give_no_calibration():

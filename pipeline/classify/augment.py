@@ -42,7 +42,7 @@ class AugmentConfig:
     morph_px: int = 2  # erosion (negative) or dilation (positive) radius, up to this, pixels
     edge_dropout: float = 0.3  # up to this fraction of silhouette-edge pixels missing
     pixel_dropout: float = 0.01  # up to this fraction of all hand pixels missing
-    probability: float = 0.9  # chance that a group is augmented at all (else left as is)
+    probability: float = 0.5  # chance that a group is augmented at all (else left as is)
 
     def __post_init__(self) -> None:
         bad = [f.name for f in fields(self) if getattr(self, f.name) < 0]
