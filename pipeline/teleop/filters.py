@@ -104,9 +104,9 @@ class OneEuroFilter:
 class GripperConfig:
     """Gripper state machine: hysteresis thresholds on P(closed), then a debounce."""
 
-    close_above: float = 0.6  # P(closed) at or above which the hand reads as closed
-    open_below: float = 0.4  # P(closed) at or below which it reads as open (in between: keep)
-    debounce_frames: int = 4  # a new state must be read this many frames in a row to command it
+    close_above: float = 0.7  # P(closed) at or above which the hand reads as closed
+    open_below: float = 0.3  # P(closed) at or below which it reads as open (in between: keep)
+    debounce_frames: int = 3  # a new state must be read this many frames in a row to command it
     initial_closed: bool = False  # commanded state before the first reading (open)
     # the plain reading "closed" is P(closed) >= this; a command that differs from it is
     # flagged DEBOUNCED (the decision threshold a per-user calibration may move)
