@@ -41,7 +41,7 @@ import torch
 
 from pipeline.atomic import write_json
 from pipeline.classify.data import load_hands
-from pipeline.classify.deployed import deploy_section, resolve, train_deployed
+from pipeline.classify.deployed import deploy_section, family_augment, resolve, train_deployed
 from pipeline.classify.generalise import (
     GeneralisationConfig,
     evaluate_model,
@@ -76,11 +76,7 @@ def _cv_job(args: tuple) -> float:
 
 def deployed_cv(profile: str, models: Path, hands: Path) -> dict[str, float]:
     """Cross-validated accuracy (paper's episode folds) of each deployed model's recipe."""
-    from pipeline.classify.augment import profile_augment
-
     section = deploy_section(profile) or {}
-    aug = profile_augment(profile_section(profile, "classifier").get("augment")) \
-        if section.get("augment", True) else None
     data = load_hands(hands)
     seed = int(profile_section(profile, "classifier").get("seed", 0))
     tasks, fams = [], []
@@ -91,7 +87,7 @@ def deployed_cv(profile: str, models: Path, hands: Path) -> dict[str, float]:
         cfg = config_from_dict(read_meta(path)["config"])
         _, train, _ = resolve(section, fam, cfg)
         for fold in (0, 1):
-            tasks.append((cfg, train, aug, data, seed, fold))
+            tasks.append((cfg, train, family_augment(profile, fam), data, seed, fold))
             fams.append(fam)
     with ProcessPoolExecutor(max_workers=2) as pool:
         accs = list(pool.map(_cv_job, tasks))

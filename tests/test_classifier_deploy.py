@@ -17,7 +17,7 @@ from pipeline.errors import UserError
 DEPLOY = {"augment": True,
           "train": {"epochs": 2, "batch_size": 16, "lr": 0.003, "windows_per_epoch": None},
           "cnn": {"config": {"kernels": [5], "filters": 3, "dense": [6, 0],
-                             "dropout": [0.0, 0.0]}},
+                             "dropout": [0.0, 0.0]}, "augment": {"probability": 0.7}},
           "lrcn": {"config": "selected", "train": {"epochs": 1, "block": 4}}}
 AUGMENT = {"rotation_deg": 30.0, "scale": 0.1, "shift_px": 2.0, "morph_px": 1}
 
@@ -43,10 +43,12 @@ def test_deployed_models_are_trained_on_every_window_with_augmentation(run):
     rec = meta["deploy"]
     assert rec["protocol"] == "all" and rec["source"] == "profile"
     assert rec["augment"]["rotation_deg"] == 30.0 and len(rec["train_loss"]) == 2
+    assert rec["augment"]["probability"] == 0.7  # the family's own key over the profile's
     assert meta["config"]["filters"] == 3  # the deploy configuration, not the grid's (2)
     grid_final = read_meta(run["exact"] / "models" / "cnn.json")
     assert "deploy" not in grid_final and grid_final["config"]["filters"] == 2
     lrcn = read_meta(run["deployed"] / "models" / "lrcn.json")
+    assert lrcn["deploy"]["augment"] == {**rec["augment"], "probability": 0.5}
     summary = json.loads((run["deployed"] / "tables" / "classifier_summary.json").read_text())
     assert lrcn["deploy"]["source"] == "grid selection"
     assert lrcn["deploy"]["cid"] == summary["selected"]["lrcn"]["cid"]
@@ -69,3 +71,5 @@ def test_paper_best_is_table_1_row_1_and_bad_choices_are_user_errors():
         resolve({"cnn": {"config": "best"}}, "cnn", None)
     with pytest.raises(UserError):
         resolve({"lrcn": {}}, "lrcn", None)
+    with pytest.raises(UserError, match="augmentation"):
+        resolve({"cnn": {"config": "paper", "augmentation": {}}}, "cnn", None)

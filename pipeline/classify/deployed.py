@@ -48,10 +48,28 @@ def deploy_section(profile: str) -> dict[str, Any] | None:
     return sec.get("deploy")
 
 
+def family_augment(profile: str, family: str) -> AugmentConfig | None:
+    """The training augmentation of one family's deployed model: ``classifier.augment``
+    with the family's ``classifier.deploy.<family>.augment`` keys over it (None: off, by
+    ``deploy.augment`` false or the section's ``enabled`` false)."""
+    section = deploy_section(profile) or {}
+    if not section.get("augment", True):
+        return None
+    base = profile_section(profile, "classifier").get("augment")
+    if base is None:
+        return None
+    own = dict((section.get(family) or {}).get("augment") or {})
+    return profile_augment({**base, **own})
+
+
 def resolve(section: dict[str, Any], family: str,
             selected: ModelConfig | None) -> tuple[ModelConfig, TrainConfig, str]:
     """(configuration, training settings, where the configuration came from) of a family."""
     fam = dict(section.get(family) or {})
+    unknown = set(fam) - {"config", "train", "augment"}
+    if unknown:
+        raise UserError(f"classifier.deploy.{family}: unknown keys {sorted(unknown)}; "
+                        "expected some of ['augment', 'config', 'train']")
     choice = fam.get("config", "selected")
     if choice == "selected":
         if selected is None:
@@ -109,13 +127,11 @@ def deploy_models(profile: str, data: HandsData, models: Path,
     section = deploy_section(profile)
     if not section:
         return {}
-    aug = profile_augment(profile_section(profile, "classifier").get("augment")) \
-        if section.get("augment", True) else None
     fams = [f for f in ("cnn", "lrcn") if f in section]
     tasks = []
     for f in fams:
         cfg, train, source = resolve(section, f, selected.get(f))
-        tasks.append(((cfg, train, aug, data, seed), source))
+        tasks.append(((cfg, train, family_augment(profile, f), data, seed), source))
     if jobs > 1 and len(tasks) > 1:
         with ProcessPoolExecutor(max_workers=min(jobs, len(tasks))) as pool:
             results = list(pool.map(_job, [t for t, _ in tasks]))
