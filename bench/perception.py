@@ -86,8 +86,9 @@ def deployed_cv(profile: str, models: Path, hands: Path) -> dict[str, float]:
             continue
         cfg = config_from_dict(read_meta(path)["config"])
         _, train, _ = resolve(section, fam, cfg)
+        aug = family_augment(profile, fam)
         for fold in (0, 1):
-            tasks.append((cfg, train, family_augment(profile, fam), data, seed, fold))
+            tasks.append((cfg, train, aug, data, seed, fold))
             fams.append(fam)
     with ProcessPoolExecutor(max_workers=2) as pool:
         accs = list(pool.map(_cv_job, tasks))
