@@ -95,6 +95,27 @@ def test_pushing_the_platform_displaces_it(scene):
     assert w.failure == "platform_displaced"
 
 
+@pytest.mark.parametrize("mode", ["platform", "hoop"])
+def test_the_cap_alone_is_the_platforms_top(scene, mode):
+    """No wall box of the platform reaches above its cap: a cube crossing the cap slides on
+    one flat disc (the hoop's wall rises above its floor, as a hoop's does)."""
+    w = PhysicsWorld(scene, mode, initial_cubes(TASKS[5 if mode == "platform" else 3], scene))
+    m, d = w.m, w.d
+    cap = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{mode}_cap")
+    cap_top = d.geom_xpos[cap][2] + m.geom_size[cap][1]
+    corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+    wall_top = -np.inf
+    for g in range(m.ngeom):
+        name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g)
+        if name.startswith(f"{mode}_wall"):
+            pts = d.geom_xpos[g] + (corners * m.geom_size[g]) @ d.geom_xmat[g].reshape(3, 3).T
+            wall_top = max(wall_top, pts[:, 2].max())
+    if mode == "platform":
+        assert wall_top < cap_top - 1e-4
+    else:
+        assert wall_top > cap_top + 0.1  # the hoop's rim, 12 cm above its floor
+
+
 def test_a_cube_put_outside_the_workspace_fails(scene):
     w = PhysicsWorld(scene, None, initial_cubes(TASKS[1], scene))
     out = np.array([0.40, -0.06, 0.004])  # beyond the lower keypose ring, still on the table

@@ -141,17 +141,23 @@ def _platform_xml(scene: Scene, mode: str, cfg: MujocoConfig) -> str:
     if mode == "hoop":
         r_lo, r_hi = r_hi, r_lo
     h, w, n = pf.height, pf.wall, cfg.wall_segments
-    slant = math.hypot(h, r_hi - r_lo)
+    # the platform's wall ends under its cap, so the top the cubes stand on is the cap's flat
+    # disc alone: walls reaching the cap's height left their box corners 0.2 mm above it, on
+    # which a cube pushed across the cap by a closing pad caught and tipped the platform
+    z_top = h - w if mode == "platform" else h
+    r_top = r_lo + (r_hi - r_lo) * z_top / h
+    slant = math.hypot(z_top, r_top - r_lo)
     geoms = []
     common = f'friction="{cfg.friction_cube} 0.005 0.0001" rgba="0.8 0.2 0.2 0.9" mass="0" {SCENE}'
     for k in range(n):
         th = 2 * math.pi * k / n
-        r_mid = (r_lo + r_hi) / 2 - w / 2
-        s = np.array([math.cos(th) * (r_hi - r_lo), math.sin(th) * (r_hi - r_lo), h]) / slant
+        r_mid = (r_lo + r_top) / 2 - w / 2
+        s = np.array([math.cos(th) * (r_top - r_lo), math.sin(th) * (r_top - r_lo), z_top]
+                     ) / slant
         t = np.array([-math.sin(th), math.cos(th), 0.0])
         nrm = np.cross(t, s)
         half_w = math.pi * ((r_lo + r_hi) / 2) / n * 1.08  # segments overlap a little
-        pos = (r_mid * math.cos(th), r_mid * math.sin(th), h / 2)
+        pos = (r_mid * math.cos(th), r_mid * math.sin(th), z_top / 2)
         geoms.append(f'<geom name="{mode}_wall{k}" type="box" size="{w / 2} {half_w:.5f} '
                      f'{slant / 2:.5f}" pos="{_v(pos)}" xyaxes="{_v(nrm)} {_v(t)}" {common}/>')
     z_cap = h - w / 2 if mode == "platform" else w / 2
