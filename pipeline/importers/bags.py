@@ -88,8 +88,6 @@ class Bag:
                 topic = conn.topic
                 msg = self.reader.deserialize(raw, conn.msgtype)
                 yield topic, stamp_ns(msg, log_time), msg
-        except ImportFailure:
-            raise
         except Exception as exc:
             raise ImportFailure(f"{self.name}: cannot decode {topic} ({_one_line(exc)})"
                                 ) from None
