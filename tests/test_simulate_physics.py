@@ -12,6 +12,7 @@ from _fixtures_simulate import run_cli
 
 from pipeline.errors import UserError
 from pipeline.robot.kinematics import URDF_PATH
+from pipeline.simulate.physics.config import MujocoConfig
 from pipeline.simulate.physics.mjcf import read_urdf
 from pipeline.simulate.physics.world import PhysicsWorld
 from pipeline.simulate.scene import Region, load_scene
@@ -95,25 +96,85 @@ def test_pushing_the_platform_displaces_it(scene):
     assert w.failure == "platform_displaced"
 
 
+def _wall_points(m: mujoco.MjModel, d: mujoco.MjData, mode: str) -> np.ndarray:
+    """World points (n, 3) bounding every wall geom of the platform or hoop: a box's corners,
+    a mesh's vertices."""
+    corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+    pts = []
+    for g in range(m.ngeom):
+        if not mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g).startswith(f"{mode}_wall"):
+            continue
+        R = d.geom_xmat[g].reshape(3, 3)
+        if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH:
+            k = m.geom_dataid[g]
+            a, n = m.mesh_vertadr[k], m.mesh_vertnum[k]
+            local = m.mesh_vert[a:a + n]  # in the mesh frame, which is the geom frame here
+        else:
+            local = corners * m.geom_size[g]
+        pts.append(d.geom_xpos[g] + local @ R.T)
+    return np.vstack(pts)
+
+
 @pytest.mark.parametrize("mode", ["platform", "hoop"])
 def test_the_cap_alone_is_the_platforms_top(scene, mode):
-    """No wall box of the platform reaches above its cap: a cube crossing the cap slides on
+    """No wall geom of the platform reaches above its cap: a cube crossing the cap slides on
     one flat disc (the hoop's wall rises above its floor, as a hoop's does)."""
     w = PhysicsWorld(scene, mode, initial_cubes(TASKS[5 if mode == "platform" else 3], scene))
     m, d = w.m, w.d
     cap = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{mode}_cap")
     cap_top = d.geom_xpos[cap][2] + m.geom_size[cap][1]
-    corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
-    wall_top = -np.inf
-    for g in range(m.ngeom):
-        name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g)
-        if name.startswith(f"{mode}_wall"):
-            pts = d.geom_xpos[g] + (corners * m.geom_size[g]) @ d.geom_xmat[g].reshape(3, 3).T
-            wall_top = max(wall_top, pts[:, 2].max())
+    wall_top = _wall_points(m, d, mode)[:, 2].max()
     if mode == "platform":
         assert wall_top < cap_top - 1e-4
     else:
         assert wall_top > cap_top + 0.1  # the hoop's rim, 12 cm above its floor
+
+
+def test_the_platform_is_one_solid_frustum(scene):
+    """Upright, the platform collides as a convex solid under its cap, with the paper's
+    footprint: 10 cm across on the table, the cap's 7.5 cm at the top."""
+    w = PhysicsWorld(scene, "platform", initial_cubes(TASKS[5], scene))
+    m, d = w.m, w.d
+    pts = _wall_points(m, d, "platform")
+    pf = scene.platform
+    r = np.hypot(*(pts[:, :2] - scene.platform_xy).T)
+    base = pts[:, 2] < scene.table_z + 1e-6
+    assert base.any()
+    assert r[base].max() == pytest.approx(pf.bottom_diameter / 2, abs=1e-6)
+    assert r[~base].max() == pytest.approx(pf.top_diameter / 2, abs=1e-6)
+    walls = [g for g in range(m.ngeom)
+             if mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g).startswith("platform_wall")]
+    assert [m.geom_type[g] for g in walls] == [mujoco.mjtGeom.mjGEOM_MESH]
+
+
+@pytest.mark.parametrize("dx, dz", [(0.006, -0.005), (0.012, -0.010)])
+def test_a_low_grasp_on_the_platform_moves_it_no_faster_than_the_gripper(scene, dx, dz):
+    """Fingers closing off-centre and too low on the cube on the platform, while the hand
+    drifts sideways and down (tracker jitter), push the platform; it must not move faster
+    than what pushes it (the gripper here moves at 3 cm/s, its pads at 5 cm/s). A wall of
+    thin boxes let a cube's corner sink past a box's half-thickness, flipped the contact and
+    threw the platform 6-8 cm in one frame in these very scripts."""
+    w = PhysicsWorld(scene, "platform", initial_cubes(TASKS[5], scene),
+                     MujocoConfig(displace_m=1.0, topple_deg=180.0))
+    c = w.cubes["c1"].pos.copy()
+    tgt = np.asarray(scene.home, dtype=float)
+    prev = w.platform_pose()[0].copy()
+    fastest = 0.0
+    for dest, frames, speed, close in [(c + [dx, 0, 0.06], 60, 0.5, False),
+                                       (c + [dx, 0, dz], 60, 0.05, False),
+                                       (None, 40, None, True)]:
+        for _ in range(frames):
+            if dest is None:
+                tgt = tgt + np.array([0.0, 0.03, -0.01]) / 30
+            else:
+                step = dest - tgt
+                n = float(np.linalg.norm(step))
+                tgt = tgt + (step if n <= speed / 30 else step * (speed / 30 / n))
+            w.step(tgt, close)
+            pos = w.platform_pose()[0]
+            fastest = max(fastest, float(np.linalg.norm(pos - prev)))
+            prev = pos.copy()
+    assert fastest < 0.01  # m per 33 ms frame: 0.3 m/s
 
 
 def test_a_cube_put_outside_the_workspace_fails(scene):

@@ -145,3 +145,16 @@ def test_default_parameters_trade_jitter_for_lag_as_documented():
     assert ratio < 0.4
     ramp = (np.arange(150) / 30.0)[:, None] * 1.0
     assert ramp[-1, 0] - run(OneEuroFilter(), ramp)[-1, 0] < 0.025
+
+
+def test_jitter_correlated_over_frames_passes_the_filter_far_more_than_white_jitter():
+    # docs/teleop.md: the simulation's tracker jitter (Ornstein-Uhlenbeck, 3-frame time
+    # constant) keeps most of its power below 2 Hz, so the defaults pass about two thirds
+    rng = np.random.default_rng(3)
+    a = math.exp(-1.0 / 3.0)
+    e = rng.normal(0, 0.01 * math.sqrt(1 - a * a), 6000)
+    ou = np.zeros((6000, 1))
+    for i in range(1, 6000):
+        ou[i, 0] = a * ou[i - 1, 0] + e[i]
+    ratio = run(OneEuroFilter(), ou)[300:].std() / ou[300:].std()
+    assert 0.55 < ratio < 0.8

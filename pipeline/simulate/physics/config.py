@@ -35,7 +35,7 @@ class MujocoConfig:
     friction_table: float = 0.5  # sliding friction cube/platform on the table
     friction_pad: float = 1.2  # sliding friction of the rubber pads
     friction_cube: float = 0.6  # sliding friction cube on cube / platform
-    wall_segments: int = 16  # boxes approximating the platform's conical wall
+    wall_segments: int = 16  # boxes approximating the hoop's conical wall (the platform is solid)
     displace_m: float = 0.005  # platform moved this far (xy) from its place: displaced
     topple_deg: float = 10.0  # ... or tilted this much
     rest_speed: float = 0.02  # m/s: a cube slower than this is at rest

@@ -6,10 +6,10 @@ a stated mass (approximations of a 4 kg class arm; the arm's geoms are visual on
 do not collide, the gripper, cubes, platform and table do). Each joint has a position
 actuator (gravity compensated bodies, armature and damping of a geared servo).
 
-The platform is a hollow truncated cone (paper §7.2: 10 cm open bottom, 7.5 cm closed top,
-12 cm high) made of ``wall_segments`` boxes around its wall and a disc closing the small end;
-upright it stands on the large end (task 5), upside down it is the hoop (task 3). It and
-the cubes are free bodies on the table.
+The platform is a truncated cone (paper §7.2: 10 cm open bottom, 7.5 cm closed top, 12 cm
+high): upright on its large end (task 5) a solid convex frustum under a cap disc, upside
+down the hoop (task 3), hollow: ``wall_segments`` boxes around its wall and a disc closing
+the small end. It and the cubes are free bodies on the table.
 """
 
 from __future__ import annotations
@@ -134,44 +134,59 @@ def _arm_xml(chain: list[UrdfJoint], tail: float, cfg: MujocoConfig) -> tuple[st
     return inner, acts + act
 
 
-def _platform_xml(scene: Scene, mode: str, cfg: MujocoConfig) -> str:
-    """Free body of the platform (mode "platform") or hoop (mode "hoop") on region D."""
+def _platform_xml(scene: Scene, mode: str, cfg: MujocoConfig) -> tuple[str, str]:
+    """(body, asset) MJCF of the platform (mode "platform") or hoop (mode "hoop") on region D.
+
+    Upright, nothing can reach the platform's inside (its open end stands on the table), so
+    it collides as a solid: a convex frustum mesh up to the cap and the cap's disc on it. A
+    wall of thin boxes let a cube's corner, pressed over the cap's edge by a pad, sink past
+    a box's 2 mm half-thickness within a step; the contact normal then flipped and threw the
+    platform centimetres in one frame. The hoop's inside is where cubes go, so it keeps its
+    wall of ``wall_segments`` boxes.
+    """
     pf = scene.platform
     r_lo, r_hi = pf.bottom_diameter / 2, pf.top_diameter / 2
-    if mode == "hoop":
-        r_lo, r_hi = r_hi, r_lo
     h, w, n = pf.height, pf.wall, cfg.wall_segments
-    # the platform's wall ends under its cap, so the top the cubes stand on is the cap's flat
-    # disc alone: walls reaching the cap's height left their box corners 0.2 mm above it, on
-    # which a cube pushed across the cap by a closing pad caught and tipped the platform
-    z_top = h - w if mode == "platform" else h
-    r_top = r_lo + (r_hi - r_lo) * z_top / h
-    slant = math.hypot(z_top, r_top - r_lo)
-    geoms = []
     common = f'friction="{cfg.friction_cube} 0.005 0.0001" rgba="0.8 0.2 0.2 0.9" mass="0" {SCENE}'
-    for k in range(n):
-        th = 2 * math.pi * k / n
-        r_mid = (r_lo + r_top) / 2 - w / 2
-        s = np.array([math.cos(th) * (r_top - r_lo), math.sin(th) * (r_top - r_lo), z_top]
-                     ) / slant
-        t = np.array([-math.sin(th), math.cos(th), 0.0])
-        nrm = np.cross(t, s)
-        half_w = math.pi * ((r_lo + r_hi) / 2) / n * 1.08  # segments overlap a little
-        pos = (r_mid * math.cos(th), r_mid * math.sin(th), z_top / 2)
-        geoms.append(f'<geom name="{mode}_wall{k}" type="box" size="{w / 2} {half_w:.5f} '
-                     f'{slant / 2:.5f}" pos="{_v(pos)}" xyaxes="{_v(nrm)} {_v(t)}" {common}/>')
+    geoms, asset = [], ""
+    if mode == "platform":
+        # the frustum ends under the cap with the cap's radius, so the top the cubes stand
+        # on is the cap's flat disc alone
+        z_top, m = h - w, 2 * n
+        ring = [(r, z) for r, z in ((r_lo, 0.0), (r_hi, z_top))]
+        verts = [(r * math.cos(2 * math.pi * k / m), r * math.sin(2 * math.pi * k / m), z)
+                 for r, z in ring for k in range(m)]
+        asset = (f'<mesh name="{mode}_frustum" '
+                 f'vertex="{" ".join(_v(v) for v in verts)}"/>')
+        geoms.append(f'<geom name="{mode}_wall" type="mesh" mesh="{mode}_frustum" {common}/>')
+    else:
+        r_lo, r_hi = r_hi, r_lo
+        slant = math.hypot(h, r_hi - r_lo)
+        for k in range(n):
+            th = 2 * math.pi * k / n
+            r_mid = (r_lo + r_hi) / 2 - w / 2
+            s = np.array([math.cos(th) * (r_hi - r_lo), math.sin(th) * (r_hi - r_lo), h]
+                         ) / slant
+            t = np.array([-math.sin(th), math.cos(th), 0.0])
+            nrm = np.cross(t, s)
+            half_w = math.pi * ((r_lo + r_hi) / 2) / n * 1.08  # segments overlap a little
+            pos = (r_mid * math.cos(th), r_mid * math.sin(th), h / 2)
+            geoms.append(f'<geom name="{mode}_wall{k}" type="box" size="{w / 2} {half_w:.5f} '
+                         f'{slant / 2:.5f}" pos="{_v(pos)}" xyaxes="{_v(nrm)} {_v(t)}" '
+                         f'{common}/>')
     z_cap = h - w / 2 if mode == "platform" else w / 2
     r_cap = pf.top_diameter / 2 - (w if mode == "hoop" else 0.0)
     geoms.append(f'<geom name="{mode}_cap" type="cylinder" size="{r_cap} {w / 2}" '
                  f'pos="0 0 {z_cap}" {common}/>')
     x, y = (float(v) for v in scene.platform_xy)
-    return f"""
+    body = f"""
   <body name="platform" pos="{x} {y} {scene.table_z}">
     <freejoint name="platform"/>
     <inertial pos="0 0 {h / 2 if mode == 'hoop' else h * 0.6}" mass="{cfg.platform_mass}"
               diaginertia="{_v(np.array([0.003, 0.003, 0.002]) * cfg.platform_mass)}"/>
     {''.join(geoms)}
   </body>"""
+    return body, asset
 
 
 def scene_xml(scene: Scene, mode: str | None, cubes: dict[str, np.ndarray],
@@ -189,12 +204,13 @@ def scene_xml(scene: Scene, mode: str | None, cubes: dict[str, np.ndarray],
     <geom name="{k}" type="box" size="{s / 2} {s / 2} {s / 2}" mass="{cfg.cube_mass}"
           friction="{cfg.friction_cube} 0.005 0.0001" condim="4" {SCENE} rgba="0.2 0.4 0.9 1"/>
   </body>""" for k, p in cubes.items())
-    plat = _platform_xml(scene, mode, cfg) if mode is not None else ""
+    plat, asset = _platform_xml(scene, mode, cfg) if mode is not None else ("", "")
     dt = 1.0 / (fps * cfg.substeps)
     return f"""<mujoco model="tps_lrcn_task_scene">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="{dt:.8f}" iterations="{cfg.iterations}" ls_iterations="{cfg.ls_iterations}"
           cone="elliptic" impratio="1" integrator="implicitfast"/>
+  <asset>{asset}</asset>
   <worldbody>
     <geom name="table" type="plane" pos="0 0 {scene.table_z}" size="1 1 0.01"
           friction="{cfg.friction_table} 0.005 0.0001" {SCENE} rgba="0.7 0.6 0.5 1"/>
