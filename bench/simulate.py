@@ -64,10 +64,10 @@ def _attempts(people: list[Any], maps: list[Any], cfg: Any, scene: Any, profile:
 
 
 def _fraction(sessions: list[dict[str, Any]]) -> dict[str, Any]:
-    fails = sum(sum(s["failures"]) for s in sessions)
-    succ = sum(int(np.isfinite(d)) for s in sessions for d in s["duration_s"])
-    return {"failed": fails, "attempts": fails + succ,
-            "fraction": fails / max(fails + succ, 1)}
+    from pipeline.simulate.fit import failure_counts
+
+    fails, n = failure_counts(sessions)
+    return {"failed": fails, "attempts": n, "fraction": fails / max(n, 1)}
 
 
 def main() -> int:

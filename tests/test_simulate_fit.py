@@ -11,6 +11,8 @@ from _fixtures_simulate import participants, run_cli
 from analysis.stats import load_reference
 from pipeline.simulate.fit import (
     cohort_medians,
+    failure_counts,
+    failure_loglik,
     interval_cells,
     paper_targets,
     scale_traits,
@@ -34,6 +36,25 @@ def test_synthetic_likelihood_peaks_at_the_data():
     lls = [synthetic_loglik(y, y + shift + rng.normal(0, 0.3, (400, 5)))
            for shift in (-1.0, -0.3, 0.0, 0.3, 1.0)]
     assert int(np.argmax(lls)) == 2
+
+
+def _sessions(fails_per_task: list[int], n: int) -> list[dict]:
+    """n participants, each failing task t fails_per_task[t] times before its success."""
+    return [{"failures": list(fails_per_task), "duration_s": [10.0] * 5} for _ in range(n)]
+
+
+def test_failures_count_every_failed_attempt_and_one_success_per_task_done():
+    s = [{"failures": [0, 1, 0, 3, 0], "duration_s": [9.0, 20.0, 12.0, np.nan, 14.0]}]
+    assert failure_counts(s) == (4, 8)
+
+
+def test_failure_likelihood_peaks_where_the_pool_fails_as_often_as_the_paper():
+    # the paper's NA-PM: 2 failed of 27 attempts; pools failing 0, 2 and 10 of 25+
+    pools = [_sessions([0, 0, 0, 0, 0], 5), _sessions([0, 0, 1, 0, 0], 2) + _sessions([0] * 5, 3),
+             _sessions([1, 0, 1, 0, 0], 5)]
+    lls = [failure_loglik(2, 27, p) for p in pools]
+    assert int(np.argmax(lls)) == 1
+    assert failure_counts(pools[1]) == (2, 27)
 
 
 def test_a_hit_needs_the_value_inside_a_narrow_interval():
@@ -63,6 +84,7 @@ def test_trait_multipliers():
     a, b = sp.traits, s2.traits
     assert b.fitts_a == pytest.approx(0.5 * a.fitts_a) and b.plan_s == pytest.approx(0.5 * a.plan_s)
     assert b.sdn == pytest.approx(2 * a.sdn) and b.alpha0 == 1.0
+    assert b.jitter_m == pytest.approx(2 * a.jitter_m)  # the tracker's jitter is noise too
     assert b.learn_tau_s == a.learn_tau_s and b.tol_scale == a.tol_scale
     same = scale_traits(sp, dict(th, time=1.0, noise=1.0, affine=1.0))
     assert same.traits == a

@@ -10,7 +10,11 @@ the generator's:
 
 - ``time``: movement time and pauses (Fitts intercept and slope, planning, reaction,
   checking, gripper check);
-- ``noise``: motor and perceptual noise (signal-dependent noise, judging the gripper);
+- ``noise``: motor, perceptual and tracker noise (signal-dependent noise, judging the
+  gripper, the skeleton tracker's jitter of their hand). How much of the tracker's jitter
+  reaches the gripper depends on parts of the paper's set-up that are not measured (their
+  distance from the Kinect, their robot's servo), and in the physics world it decides most
+  failed grasps (docs/simulation.md), so the data decide it with the rest;
 - ``tol``: correction behaviour (the tolerance the participant insists on before acting);
 - ``affine``: how far the internal model starts from the exact map (1 - alpha0, so 0 is
   an exact model from the start and 1 the generator's affine guess); with ``learn``: the
@@ -23,8 +27,11 @@ the generator's:
 grid, a pool of ``pool`` simulated participants runs the fitted mapping's session (ideal
 hand-state source, no classifier errors; the profile's task world); ``cohorts`` cohorts of 5
 are resampled from the pool; per task the mean and std of the cohort's median/atm give a
-Gaussian likelihood of the paper's five values. The grid point of highest log likelihood is
-θ̂ (no hand-tuning). **Prediction**: the same pool at θ̂ runs the other mapping; per task
+Gaussian likelihood of the paper's five values, and the pool's failed fraction of attempts
+(over the tasks, with a Jeffreys prior) a binomial likelihood of the paper's failed attempts
+of that mapping. The grid point of highest summed log likelihood is θ̂ (no hand-tuning).
+``world`` picks the task world of the fit (the profile's trial world when unset).
+**Prediction**: the same pool at θ̂ runs the other mapping; per task
 the 2.5-97.5 % interval of the cohorts' median/atm; a hit is the paper's value inside the
 interval with the interval within ±30 % of it (``lo >= 0.7 y`` and ``hi <= 1.3 y``).
 
@@ -74,6 +81,12 @@ class FitConfig:
     learn: tuple[float, ...] = (1.0,)
     hit_band: float = 0.30  # an interval wider than +-30 % of the paper's value is no hit
     jobs: int = 2
+    world: str | None = None  # "physics" or "rules"; None: the profile's simulate.trial.world
+
+    def __post_init__(self) -> None:
+        if self.world not in (None, "physics", "rules"):
+            raise UserError(f"simulate.fit.world = {self.world!r}; expected 'physics', "
+                            "'rules' or null (the trial's world)")
 
 
 def paper_targets(root: Path) -> dict[str, Any]:
@@ -108,6 +121,7 @@ def scale_traits(sp: Any, theta: dict[str, float]) -> Any:
         t, fitts_a=t.fitts_a * k, fitts_b=t.fitts_b * k, plan_s=t.plan_s * k,
         react_s=t.react_s * k, check_s=t.check_s * k, grip_check_s=t.grip_check_s * k,
         sdn=t.sdn * theta["noise"], perceive_m=t.perceive_m * theta["noise"],
+        jitter_m=t.jitter_m * theta["noise"],
         tol_scale=t.tol_scale * theta["tol"],
         alpha0=1.0 - (1.0 - t.alpha0) * theta["affine"],
         learn_tau_s=t.learn_tau_s * theta["learn"])
@@ -207,6 +221,21 @@ def synthetic_loglik(y: np.ndarray, sims: np.ndarray) -> float:
     return float(np.sum(-0.5 * ((y - mu) / sd) ** 2 - np.log(sd)))
 
 
+def failure_counts(sessions: list[dict[str, Any]]) -> tuple[int, int]:
+    """(failed attempts, attempts) of sessions: every failure, plus one success per task
+    done (a task failed three times has no success)."""
+    f = sum(sum(s["failures"]) for s in sessions)
+    return f, f + sum(int(np.isfinite(d)) for s in sessions for d in s["duration_s"])
+
+
+def failure_loglik(failed: int, attempts: int, sessions: list[dict[str, Any]]) -> float:
+    """Binomial log likelihood of ``failed`` of ``attempts`` paper attempts under the pool's
+    failed fraction of attempts (Jeffreys prior: (f + 0.5) / (n + 1) of the pool's f of n)."""
+    f, n = failure_counts(sessions)
+    p = (f + 0.5) / (n + 1.0)
+    return float(failed * math.log(p) + (attempts - failed) * math.log(1.0 - p))
+
+
 def interval_cells(y: np.ndarray, sims: np.ndarray, band: float) -> list[dict[str, Any]]:
     """Per task: paper value, simulated median and 95 % interval, width, hit."""
     cells = []
@@ -235,13 +264,18 @@ def fit_and_predict(fit_mapping: str, targets: dict[str, Any], pool: Pool, fc: F
     """Grid fit on ``fit_mapping``'s paper values, prediction of the other mapping."""
     other = "TPS-PM" if fit_mapping == "NA-PM" else "NA-PM"
     y = np.array(targets[fit_mapping]["median_per_atm"])
+    paper_failed = int(sum(targets[fit_mapping]["failures"]))
+    paper_attempts = int(sum(targets[fit_mapping]["attempts"]))
     grid = []
     best: tuple[float, dict[str, float], list[dict[str, Any]]] | None = None
     for theta in _grid(fc, fit_mapping):
         sess = pool.run(theta, fit_mapping)
         sims = cohort_medians(sess, fc.cohorts, np.random.default_rng(fc.seed))
-        ll = synthetic_loglik(y, sims)
-        grid.append({**theta, "loglik": ll,
+        ll_time = synthetic_loglik(y, sims)
+        ll_fail = failure_loglik(paper_failed, paper_attempts, sess)
+        ll = ll_time + ll_fail
+        grid.append({**theta, "loglik": ll, "loglik_timings": ll_time, "loglik_failures": ll_fail,
+                     "failed_fraction": _failed_fraction(sess),
                      "sim_mean": np.nanmean(sims, axis=0).round(4).tolist()})
         if best is None or ll > best[0]:
             best = (ll, theta, sess)
@@ -254,8 +288,7 @@ def fit_and_predict(fit_mapping: str, targets: dict[str, Any], pool: Pool, fc: F
     fitted = interval_cells(y, cohort_medians(fit_sess, fc.cohorts, rng), fc.hit_band)
     fails, n_att = {}, {}
     for m, ses in ((fit_mapping, fit_sess), (other, pred_sess)):
-        fails[m] = sum(sum(s["failures"]) for s in ses)
-        n_att[m] = fails[m] + sum(int(np.isfinite(d)) for s in ses for d in s["duration_s"])
+        fails[m], n_att[m] = failure_counts(ses)
     pred_fail = [float(np.mean([s["failures"][i] for s in pred_sess])) * COHORT_N
                  for i in range(len(TASK_IDS))]
     return {"fit_on": fit_mapping, "predict": other, "theta": theta, "loglik": ll,
@@ -265,6 +298,11 @@ def fit_and_predict(fit_mapping: str, targets: dict[str, Any], pool: Pool, fc: F
             "paper_failures": targets[other]["failures"],
             "failed_attempt_fraction": {m: fails[m] / max(n_att[m], 1) for m in n_att},
             "sessions": {fit_mapping: fit_sess, other: pred_sess}}
+
+
+def _failed_fraction(sessions: list[dict[str, Any]]) -> float:
+    f, n = failure_counts(sessions)
+    return f / max(n, 1)
 
 
 def model_says(res: dict[str, Any], alpha: float = 0.05, power: float = 0.8) -> dict[str, Any]:
@@ -301,6 +339,8 @@ def run_fit(cfg: SimulateConfig, fc: FitConfig, real_root: Path, scene: Any,
     from pipeline.simulate.participant import sample_participants
 
     targets = paper_targets(real_root)
+    if fc.world is not None:
+        cfg = dataclasses.replace(cfg, trial=dataclasses.replace(cfg.trial, world=fc.world))
     people = sample_participants(fc.pool, fc.seed, cfg.noise_scale, prefix="fit")
     ex = ProcessPoolExecutor(max_workers=fc.jobs) if fc.jobs > 1 else None
     try:
