@@ -11,7 +11,7 @@ from _fixtures_simulate import maps_of, participants, scene_and_clamp, teleop
 
 from pipeline.simulate.gripper import IdealHandState, closure_shift
 from pipeline.simulate.participant import ideal
-from pipeline.simulate.tasks import TASKS
+from pipeline.simulate.tasks import TASKS, initial_cubes
 from pipeline.simulate.trial import AttemptRunner, TrialConfig
 
 
@@ -77,3 +77,26 @@ def test_the_hand_centre_shift_moves_the_gripper_when_the_hand_closes():
     aware = run(p, m, 1, 0, TrialConfig(keep_log=True))
     g_aware = next(e for e in aware.events if e["kind"] == "grasp")
     assert np.linalg.norm(g_aware["offset"][:2]) < np.linalg.norm(grasp["offset"][:2])
+
+
+@pytest.mark.parametrize("world", ["rules", "physics"])
+def test_a_cube_on_the_platform_is_grasped_high_one_on_the_table_at_its_centre(world):
+    """The fingertips reach 20 mm below the TCP: for the cube on the platform (task 5, c1)
+    the participant aims the TCP a quarter cube above F - s/2 (fingertips clear of the cap);
+    for a cube on the table (task 5, c2) at its centre."""
+    from pipeline.simulate.world import FINGERTIP_BELOW_TCP_M
+
+    p = ideal(participants(1)[0])
+    m = maps_of(p)["NA-PM"]
+    r = run(p, m, 5, 0, TrialConfig(keep_log=True, world=world))
+    assert (r.outcome, r.failure) == ("success", None)
+    s = scene_and_clamp()[0].cube_size
+    grasps = [e for e in r.events if e["kind"] == "grasp"]  # after the hand-centre shift
+    assert [e["cube"] for e in grasps] == ["c1", "c2"]
+    start = initial_cubes(TASKS[5], scene_and_clamp()[0])
+    c1_z, c2_z = start["c1"][0][2], start["c2"][0][2]  # on the platform's cap, on the table
+    tcp_c1 = r.log["tcp"][grasps[0]["frame"]]
+    tcp_c2 = r.log["tcp"][grasps[1]["frame"]]
+    assert tcp_c1[2] - c1_z == pytest.approx(FINGERTIP_BELOW_TCP_M - s / 4, abs=0.004)
+    assert tcp_c1[2] - FINGERTIP_BELOW_TCP_M > c1_z - s / 2  # fingertips above the cap
+    assert tcp_c2[2] - c2_z == pytest.approx(0.0, abs=0.004)

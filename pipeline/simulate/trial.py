@@ -357,14 +357,28 @@ class AttemptRunner:
 
     # ------------------------------------------------------------------ steps
     def _fetch(self, cube: str) -> bool:
+        # The TCP is the pads' centre and the fingertips reach FINGERTIP_BELOW_TCP_M below
+        # it, so the pads close around the cube alone while the TCP lies between
+        # c - s/2 + F (fingertips on the cube's support) and c + F (pads over the cube's
+        # upper half). On the table that is harmless; a cube standing on the platform or on
+        # another cube the fingertips would drag, so there the participant aims at the
+        # middle of that band and accepts at most its half-width in height: people shift
+        # their aim away from what they must not hit by their own scatter (Trommershauser,
+        # Maloney & Landy 2003).
+        s = self.scene.cube_size
+        on_table = self.world.cubes[cube].support == "table"
+        raise_z = 0.0 if on_table else FINGERTIP_BELOW_TCP_M - s / 4
+        tol = self.cfg.tol_grasp if on_table else (
+            self.cfg.tol_grasp[0],
+            min(self.cfg.tol_grasp[1], s / 4 / max(self.p.traits.tol_scale, 1e-9)))
         for _ in range(self.cfg.grab_tries):
             c = self.world.cubes[cube].pos.copy()
             aim = c - self.p.traits.shift_awareness * self._shift_robot(c)
-            aim[2] = max(aim[2], c[2])
+            aim[2] = max(aim[2], c[2]) + raise_z
             if np.linalg.norm(self.world.tcp[:2] - c[:2]) > 0.02 or self.world.tcp[2] > c[2] + 0.03:
-                self._go(self._path(aim), aim, self.cfg.tol_grasp)
+                self._go(self._path(aim), aim, tol)
             else:
-                self._go([aim], aim, self.cfg.tol_grasp)
+                self._go([aim], aim, tol)
             self._hand(close=True)
             if self.world.held == cube:
                 return True
@@ -382,6 +396,9 @@ class AttemptRunner:
     def _put(self, cube: str, place: str) -> bool:
         target = place_point(self.scene, self.world, place, self.p.traits.clearance_m)
         if self.world.held == cube:
+            # they place the cube, wherever it sits between the pads (in physics it is held
+            # where the pads closed on it; the rule world carries its centre at the TCP)
+            target = target + (self.world.tcp - self.world.cubes[cube].pos)
             self._go(self._path(target), target, self._tol(place))
             if self.world.held == cube:
                 self._hand(close=False)
