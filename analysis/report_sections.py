@@ -565,10 +565,15 @@ def simulation_section(inp: Inputs) -> Section:
         sec.blocks.extend(artifact_blocks(inp.reports, art))
     fit = inp.reports / "simulation" / "fit.csv"  # `simulate fit` (pipeline/simulate/fit.py)
     if fit.is_file():
+        try:
+            doc = json.loads(fit.with_suffix(".json").read_text(encoding="utf-8"))
+            world = f"; fitted in the {doc['world']} world"
+        except (OSError, ValueError, KeyError, TypeError):
+            world = ""
         sec.blocks.append(table(pd.read_csv(fit).round(3), "Paper vs simulated: fit on one "
                                 "mapping, predict the other", "median/atm per task; 95% "
                                 "interval over simulated cohorts of 5; hit = inside and within "
-                                "±30% (reports/simulation/fit.json)"))
+                                f"±30%{world} (reports/simulation/fit.json)"))
         if fit.with_suffix(".png").is_file():
             sec.blocks.append(figure(fit.with_suffix(".png"), "Paper vs simulated, per task "
                                      "and mapping", "crosses: the paper's p1-p5; bars: 95% "

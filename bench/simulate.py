@@ -5,7 +5,8 @@ Measured in one run:
 - ``realtime_factor``: simulated seconds per wall second of one attempt in the MuJoCo world
   on one core (median over the attempts below; the rule world's beside it);
 - ``physics_rules_agreement``: the same attempts (same participants, tasks, mappings and
-  seeds, ideal hand source) run in both worlds; fraction with the same outcome;
+  seeds, ideal hand source) run in both worlds; fraction with the same outcome
+  (``physics_rules_agreement_fitted``: the same by the participants of the NA-PM fit's θ);
 - ``failed_attempt_fraction_ideal`` / ``_classifier``: failed attempts over all attempts of
   the fitted physics cohort (θ of the NA-PM fit) with the ideal hand-state source and with
   the classifier (bank replay of ``--classifier``);
@@ -114,7 +115,7 @@ def main() -> int:
     print(f"realtime factor physics {rt['physics']:.1f}, rules {rt['rules']:.1f}; agreement "
           f"{res['physics_rules_agreement']:.2f} of {len(same)}")
 
-    # 2. out-of-sample fit (rule world, ideal hands: the profile's simulate.fit)
+    # 2. out-of-sample fit (ideal hands; the profile's simulate.fit, its world included)
     doc = run_fit(cfg, cfg.fit, args.real, scene, args.profile)
     write_fit(doc, args.reports)
     res["oos_hits_tps_from_na"] = doc["oos_hits_tps_from_na"]
@@ -125,9 +126,24 @@ def main() -> int:
     print(f"out of sample: {res['oos_hits_tps_from_na']}/5 TPS from NA, "
           f"{res['oos_hits_na_from_tps']}/5 NA from TPS")
 
+    # the same attempts again by the fitted participants (θ of the NA-PM fit): does the rule
+    # world agree with physics on the model that is used?
+    from pipeline.simulate.fit import scale_traits
+
+    theta = doc["tps_from_na"]["theta"]
+    fitted = [scale_traits(sp, theta) for sp in people]
+    runs_f = {w: _attempts(fitted, maps, cfg, scene, args.profile, w, (1, 2, 3, 4, 5))
+              for w in ("physics", "rules")}
+    same_f = [a["outcome"] == b["outcome"] for a, b in zip(runs_f["physics"], runs_f["rules"],
+                                                            strict=True)]
+    res["physics_rules_agreement_fitted"] = float(np.mean(same_f))
+    res["failed_fraction_same_attempts_fitted"] = {
+        w: float(np.mean([a["outcome"] == "fail" for a in runs_f[w]])) for w in runs_f}
+    print(f"fitted participants: agreement {res['physics_rules_agreement_fitted']:.2f}, failed "
+          f"{res['failed_fraction_same_attempts_fitted']}")
+
     # 3. the fitted physics cohort: failed attempts with ideal hands and the classifier
     phys = dataclasses.replace(cfg, trial=dataclasses.replace(cfg.trial, world="physics"))
-    theta = doc["tps_from_na"]["theta"]
     cohort = sample_participants(args.cohort, cfg.seed + 202, cfg.noise_scale, prefix="bcoh")
     cmaps = [_calibrate((sp, args.profile)) for sp in cohort]
     ck = [(sp, m) for sp, m in zip(cohort, cmaps, strict=True) if m is not None]
@@ -138,7 +154,6 @@ def main() -> int:
     res["failed_attempts_ideal"] = fi
     if Path(args.classifier).is_file():
         from pipeline.simulate.cohort import Resources, run_participant
-        from pipeline.simulate.fit import scale_traits
 
         rc = Resources(scene, dataclasses.replace(phys, hand_source="classifier"),
                        args.profile, args.classifier)

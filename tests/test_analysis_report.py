@@ -9,6 +9,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pandas as pd
 import pytest
 from _fixtures_analysis import PAPER_ROOT, REPO, complete_trials, copy_paper, write_participant
 
@@ -297,3 +298,19 @@ def test_an_added_example_is_its_own_cohort_and_an_absent_one_is_not_mentioned(t
     report.write_report(only, only / "r.html")
     page = (only / "r.html").read_text()
     assert "Example" not in page and not [m for m in _missing(page) if "xample" in m]
+
+
+def test_fit_table_names_the_world_the_fit_ran_in(tmp_path):
+    sim = tmp_path / "simulation"
+    sim.mkdir()
+    pd.DataFrame([{"fit on": "NA-PM", "mapping": "TPS-PM", "kind": "predicted", "task": 1,
+                   "paper": 2.8, "sim_median": 3.0, "lo95": 2.5, "hi95": 3.4,
+                   "hit": True}]).to_csv(sim / "fit.csv", index=False)
+    (sim / "fit.json").write_text(json.dumps({"world": "physics"}))
+    sec = report_sections.simulation_section(report_sections.Inputs(tmp_path))
+    fit = next(b for b in sec.blocks if b.kind == "table" and "predict the other" in b.title)
+    assert "fitted in the physics world" in fit.caption
+    (sim / "fit.json").write_text("{not json")  # a broken record: the table without it
+    sec = report_sections.simulation_section(report_sections.Inputs(tmp_path))
+    fit = next(b for b in sec.blocks if b.kind == "table" and "predict the other" in b.title)
+    assert "world" not in fit.caption
