@@ -153,9 +153,8 @@ def _platform_xml(scene: Scene, mode: str, cfg: MujocoConfig) -> tuple[str, str]
         # the frustum ends under the cap with the cap's radius, so the top the cubes stand
         # on is the cap's flat disc alone
         z_top, m = h - w, 2 * n
-        ring = [(r, z) for r, z in ((r_lo, 0.0), (r_hi, z_top))]
         verts = [(r * math.cos(2 * math.pi * k / m), r * math.sin(2 * math.pi * k / m), z)
-                 for r, z in ring for k in range(m)]
+                 for r, z in ((r_lo, 0.0), (r_hi, z_top)) for k in range(m)]
         asset = (f'<mesh name="{mode}_frustum" '
                  f'vertex="{" ".join(_v(v) for v in verts)}"/>')
         geoms.append(f'<geom name="{mode}_wall" type="mesh" mesh="{mode}_frustum" {common}/>')
