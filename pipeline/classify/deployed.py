@@ -6,8 +6,10 @@ gripper obeys, so they are trained afterwards with the profile's ``classifier.de
 section: a configuration per family (``"selected"`` = the grid's best by the paper's
 protocol, ``"paper"`` = the paper's best of Tables 1-2, or an explicit configuration), a
 number of epochs over **all** valid labelled windows, and the training augmentation of
-:mod:`pipeline.classify.augment`. The two families train side by side in two processes with
-one torch thread each (the 2-core budget of ``make all``).
+:mod:`pipeline.classify.augment`. The two families train one after the other, each with
+all of the step's torch threads (2 in ``make all``): the paper's CNN costs about four times
+the LRCN, so side by side in two one-thread processes the second core idled for most of
+the step.
 
 ``python -m pipeline grid --paper-exact`` skips this step, so the saved models are the grid's
 final models trained exactly as the paper's method (no augmentation).
@@ -16,7 +18,6 @@ final models trained exactly as the paper's method (no augmentation).
 from __future__ import annotations
 
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any, Final
@@ -90,9 +91,10 @@ def resolve(section: dict[str, Any], family: str,
 
 def train_deployed(cfg: ModelConfig, train: TrainConfig, aug: AugmentConfig | None,
                    data: HandsData, seed: int, protocol: str = "all", fold: int = 0,
-                   test_n: int = 15) -> tuple[torch.nn.Module, dict[str, Any]]:
-    """Train one deployed model (on everything, or one CV fold) -> (model, record)."""
-    torch.set_num_threads(1)
+                   test_n: int = 15, threads: int = 1) -> tuple[torch.nn.Module, dict[str, Any]]:
+    """Train one deployed model (on everything, or one CV fold) with ``threads`` torch
+    threads -> (model, record)."""
+    torch.set_num_threads(threads)
     tr, te = cell_sets(data, protocol, fold, cfg.n, test_n)
     torch.manual_seed(seed)
     model = build_model(cfg)
@@ -112,15 +114,11 @@ def train_deployed(cfg: ModelConfig, train: TrainConfig, aug: AugmentConfig | No
     return model, rec
 
 
-def _job(args: tuple) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-    model, rec = train_deployed(*args)
-    return {k: v.detach().numpy().copy() for k, v in model.state_dict().items()}, rec
-
-
 def deploy_models(profile: str, data: HandsData, models: Path,
                   selected: dict[str, ModelConfig | None], seed: int,
-                  jobs: int = 2) -> dict[str, Any]:
-    """Train and save the deployed model of every family in ``classifier.deploy``.
+                  threads: int = 2) -> dict[str, Any]:
+    """Train and save the deployed model of every family in ``classifier.deploy``, one
+    family after the other with ``threads`` torch threads.
 
     Returns {family: record} (also stored in each model's JSON under ``"deploy"``).
     """
@@ -132,16 +130,14 @@ def deploy_models(profile: str, data: HandsData, models: Path,
     for f in fams:
         cfg, train, source = resolve(section, f, selected.get(f))
         tasks.append(((cfg, train, family_augment(profile, f), data, seed), source))
-    if jobs > 1 and len(tasks) > 1:
-        with ProcessPoolExecutor(max_workers=min(jobs, len(tasks))) as pool:
-            results = list(pool.map(_job, [t for t, _ in tasks]))
-    else:
-        results = [_job(t) for t, _ in tasks]
+    before = torch.get_num_threads()
+    try:
+        results = [train_deployed(*args, threads=threads) for args, _ in tasks]
+    finally:
+        torch.set_num_threads(before)
     out = {}
     code = code_hash()
-    for f, (args, source), (state, rec) in zip(fams, tasks, results, strict=True):
-        model = build_model(args[0])
-        model.load_state_dict({k: torch.from_numpy(v) for k, v in state.items()})
+    for f, (_, source), (model, rec) in zip(fams, tasks, results, strict=True):
         rec["source"] = source
         save_model(model, models / f, {"deploy": rec, "dataset_hash": data.hash,
                                        "code_hash": code, "profile": profile,
