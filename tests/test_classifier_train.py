@@ -196,3 +196,20 @@ def test_fit_on_explicit_cpu_device_equals_default(hands):
         out.append(m.state_dict())
     for k in out[0]:
         assert torch.equal(out[0][k], out[1][k]), k
+
+
+@pytest.mark.parametrize("cfg,block", [(CNNConfig((5, 3), 4, (8, 0), (0.0, 0.0)), 1),
+                                       (LRCNConfig((5,), 2, 4, (0.0, 0.0), n=3), 4)])
+def test_channels_last_training_is_the_same_model_in_another_layout(hands, cfg, block):
+    """NHWC training (TrainConfig.channels_last) changes only the summation order: without
+    dropout (whose masks torch draws in memory order) the same seed gives the same weights
+    to float tolerance, and the model comes back in the default layout (the safetensors
+    file and the streaming classifier expect contiguous weights)."""
+    out = []
+    for cl in (False, True):
+        m, _ = _train(cfg, hands, seed=2, epochs=1, windows_per_epoch=64, block=block,
+                      channels_last=cl)
+        out.append(m.state_dict())
+    for k, v in out[1].items():
+        assert v.is_contiguous(), k
+        torch.testing.assert_close(v, out[0][k], rtol=1e-3, atol=1e-4, msg=k)

@@ -51,6 +51,9 @@ class TrainConfig:
     weight_decay: float = 0.0  # Adam L2 penalty (Keras' default: none)
     amp: bool = False  # bfloat16 autocast of the forward pass on CUDA (ignored elsewhere);
     # off unless measured to keep accuracy on the device at hand (bench/gpu_cells.py)
+    channels_last: bool = False  # NHWC layout of the conv weights and crops while training
+    # (the same model, another summation order): faster for the quick profile's small convs
+    # on CPU (bench/classifier.py, channels_last_speedup_*), so a profile choice
 
     def __post_init__(self) -> None:
         if self.epochs < 1 or self.batch_size < 1 or self.block < 1 or not self.lr > 0:
@@ -197,6 +200,7 @@ def fit(model: CNN | LRCN, data: WindowSet, cfg: TrainConfig, seed: int,
         raise UserError("training fold has no labelled windows")
     dev = next(model.parameters()).device if device is None else resolve_device(device)
     model.to(dev)
+    channels_last = channels_last or cfg.channels_last
     if channels_last:
         model.to(memory_format=torch.channels_last)
     rng = np.random.default_rng(seed)
@@ -226,6 +230,8 @@ def fit(model: CNN | LRCN, data: WindowSet, cfg: TrainConfig, seed: int,
         history.append(total / count)
         seen += count
     seconds = time.perf_counter() - t0
+    if channels_last:  # back to the default layout: saved and streamed models expect it
+        model.to(memory_format=torch.contiguous_format)
     model.eval()
     return {"train_loss": history, "train_windows": seen, "train_seconds": seconds}
 
