@@ -136,14 +136,16 @@ def splat_capsules(depth: np.ndarray, cos: np.ndarray, part_map: np.ndarray,
         v1 = int(min(np.ceil(max(pa[k, 1], pb[k, 1]) + rpx) + 1, H))
         if u0 >= u1 or v0 >= v1:
             continue
-        uu, vv = np.meshgrid(np.arange(u0, u1, dtype=np.float64),
-                             np.arange(v0, v1, dtype=np.float64))
+        # a row and a column of pixel coordinates broadcast to the window (no meshgrid: it
+        # was a third of the splat's time, and the arithmetic is the same element-wise)
+        uu = np.arange(u0, u1, dtype=np.float64)[None, :]
+        vv = np.arange(v0, v1, dtype=np.float64)[:, None]
         seg = pb[k] - pa[k]
         seg2 = float(seg @ seg)
         if seg2 > 1e-12:
             t = np.clip(((uu - pa[k, 0]) * seg[0] + (vv - pa[k, 1]) * seg[1]) / seg2, 0.0, 1.0)
         else:
-            t = np.zeros_like(uu)
+            t = np.zeros((v1 - v0, u1 - u0))
         du = uu - (pa[k, 0] + t * seg[0])
         dv = vv - (pa[k, 1] + t * seg[1])
         zc = za[k] + t * (zb[k] - za[k])
