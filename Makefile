@@ -10,6 +10,14 @@ MAKEFLAGS += --warn-undefined-variables --no-builtin-rules
 .SUFFIXES:
 .DEFAULT_GOAL := help
 
+# 2 keeps both cores busy while a stage runs a single process (rerun logs, notebooks,
+# replays); each stage's output is printed when it ends, so JOBS=1 shows live progress.
+## Stages that `make all` runs at once (1: one by one, with live progress bars)
+JOBS ?= 2
+ifeq ($(strip $(MAKECMDGOALS)),all)
+MAKEFLAGS += -j$(JOBS) --output-sync=target
+endif
+
 ## Profile of every stage: quick (default, minutes on 2 cores), paper, or path/to/profile.json
 PROFILE ?= quick
 ## Seed of every stochastic stage
