@@ -10,14 +10,6 @@ MAKEFLAGS += --warn-undefined-variables --no-builtin-rules
 .SUFFIXES:
 .DEFAULT_GOAL := help
 
-# 2 keeps both cores busy while a stage runs a single process (rerun logs, notebooks,
-# replays); each stage's output is printed when it ends, so JOBS=1 shows live progress.
-## Stages that `make all` runs at once (1: one by one, with live progress bars)
-JOBS ?= 2
-ifeq ($(strip $(MAKECMDGOALS)),all)
-MAKEFLAGS += -j$(JOBS) --output-sync=target
-endif
-
 ## Profile of every stage: quick (default, minutes on 2 cores), paper, or path/to/profile.json
 PROFILE ?= quick
 ## Seed of every stochastic stage
@@ -29,6 +21,16 @@ PY := $(VENV)/bin/python
 INSTALLED := $(VENV)/.installed-stamp
 
 include mk/vars.mk
+
+# 2 keeps both cores busy while a stage runs a single process (rerun logs, notebooks,
+# replays); each stage's output is printed when it ends, so JOBS=1 shows live progress.
+## Stages that `make all` runs at once (1: one by one, with live progress bars)
+JOBS ?= 2
+$(if $(or $(call _drop,$(call _visible,$(JOBS)),0 1 2 3 4 5 6 7 8 9),$(filter 0%,$(JOBS)),\
+  $(if $(JOBS),,empty)),$(error JOBS=$(JOBS): expected a whole number of stages, 1 or more))
+ifeq ($(strip $(MAKECMDGOALS)),all)
+MAKEFLAGS += -j$(JOBS) --output-sync=target
+endif
 
 # Every command, script and notebook kernel imports this checkout's packages, whatever
 # package an environment has installed in development mode.

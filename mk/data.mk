@@ -41,14 +41,15 @@ $(file >$(EPISODE_LIST),$(EPISODE_LIST_TEXT))
 endif
 # Episode files, listed when a recipe runs (after synth has written them).
 EPISODE_FILES = $(sort $(wildcard $(EPISODES)/*.mcap))
-# The first episode of the folder: the one the episode log, the classifier log and the
-# teleop replay show (whatever its participant is called).
-FIRST_EPISODE = $(firstword $(EPISODE_FILES))
+# The same list, made by the shell of a recipe, NUL-separated in byte order: Make's own
+# $(wildcard) may answer from the folder listing it read before synth wrote the episodes
+# (it did under `make -j`), the shell reads the folder when the recipe runs.
+LIST_EPISODES = find -H "$$EPISODES" -maxdepth 1 -name '*.mcap' -print0 | LC_ALL=C sort -z
 
 # The file names go to the command through a file and xargs, never through a shell string.
 $(HANDS)/index.parquet: $(EPISODE_INPUTS) $(INGEST_SRC) $(PROFILE_FILE) | $(INSTALLED)
-	$(file >$(DERIVED)/.ingest-files,$(subst $(space),$(newline),$(EPISODE_FILES)))
-	xargs -d '\n' -a $(DERIVED)/.ingest-files $(PY) -m pipeline ingest --out $(HANDS) \
+	$(LIST_EPISODES) > $(DERIVED)/.ingest-files
+	xargs -0 -a $(DERIVED)/.ingest-files $(PY) -m pipeline ingest --out $(HANDS) \
 	  --profile "$$PROFILE" --jobs 2
 	rm -f $(DERIVED)/.ingest-files
 
@@ -56,9 +57,11 @@ ingest: $(HANDS)/index.parquet ## Cut hand crops into dataset/derived/hands
 
 RRD_DIR := $(REPORTS)/rrd
 EPISODE_RRD := $(RRD_DIR)/episode.rrd
-$(EPISODE_RRD): export FIRST_EPISODE_FILE = $(FIRST_EPISODE)
+# The folder's first episode (whatever its participant is called): the one the episode log,
+# the classifier log and the teleop replay show.
 $(EPISODE_RRD): $(EPISODE_INPUTS) $(VIZ_SRC) | $(INSTALLED)
-	$(PY) -m pipeline viz episode "$$FIRST_EPISODE_FILE" --out $@ --every 2
+	$(LIST_EPISODES) | head -z -n 1 | xargs -0 -I '{}' $(PY) -m pipeline viz episode '{}' \
+	  --out $@ --every 2
 	$(VENV)/bin/rerun rrd verify $@
 
 rerun: $(EPISODE_RRD) ## Rerun log of the folder's first episode (reports/rrd/episode.rrd)

@@ -15,8 +15,8 @@ TELEOP_ALL := $(TELEOP_RUNS) $(foreach m,tps napm,$(TELEOP_OUT)/replay_$(m).late
 $(TELEOP_OUT)/replay_%.mcap $(TELEOP_OUT)/replay_%.latency.json \
   $(TELEOP_OUT)/replay_%.summary.json $(REPORTS)/rrd/teleop_%.rrd: \
   $(TELEOP_INPUTS) $(TELEOP_SRC) $(PROFILE_FILE) | $(INSTALLED)
-	$(file >$(DERIVED)/.teleop-$*-files,$(subst $(space),$(newline),$(EPISODE_FILES)))
-	xargs -d '\n' -a $(DERIVED)/.teleop-$*-files $(PY) -m pipeline teleop --maps $(MAPS) \
+	$(LIST_EPISODES) > $(DERIVED)/.teleop-$*-files
+	xargs -0 -a $(DERIVED)/.teleop-$*-files $(PY) -m pipeline teleop --maps $(MAPS) \
 	  --classifier $(TELEOP_MODEL) --mapping $* --profile "$$PROFILE" --skip-unmapped \
 	  --rrd $(REPORTS)/rrd/teleop_$*.rrd --out $(TELEOP_OUT)/replay_$*.mcap --replay
 	rm -f $(DERIVED)/.teleop-$*-files

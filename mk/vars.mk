@@ -4,7 +4,7 @@
 # "$(shell ...)" inside one would run when it is referenced: take each user variable literally.
 literal = $(if $(filter command line environment,$(origin $(1))),$(eval override $(1) := \
   $$(value $(1))))
-$(foreach v,PROFILE SEED EPISODES CALIBRATION ID FROM REPLACE,$(call literal,$(v)))
+$(foreach v,PROFILE SEED EPISODES CALIBRATION ID FROM REPLACE JOBS,$(call literal,$(v)))
 
 empty :=
 space := $(empty) $(empty)

@@ -126,6 +126,26 @@ def test_path_variables_with_shell_characters_are_refused(tree, var):
     assert not (tree / "injected").exists() and not list(tree.glob("injected*"))
 
 
+@pytest.mark.parametrize("value", ["abc", "0", "", "2;touch injected", "$(shell touch injected)"])
+def test_jobs_other_than_a_whole_number_are_refused(tree, value):
+    r = make(tree, "-n", "all", f"JOBS={value}")
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert "JOBS=" in r.stderr and not (tree / "injected").exists()
+
+
+def test_make_all_runs_stages_at_once_and_jobs_1_one_by_one(tree):
+    """`make all` puts -j JOBS (default 2) into MAKEFLAGS; other goals stay serial."""
+    for args, jobs in ((("all",), "-j2"), (("all", "JOBS=1"), "-j1"), (("all", "JOBS=3"), "-j3"),
+                       (("test",), None)):
+        r = make(tree, "-p", "-n", *args)  # -p: the database, MAKEFLAGS after parsing
+        flags = next(line for line in r.stdout.splitlines() if line.startswith("MAKEFLAGS ="))
+        words = flags.split()
+        if jobs is None:
+            assert not any(w.startswith("-j") for w in words), flags
+        else:
+            assert jobs in words and "-Otarget" in words, flags
+
+
 def test_recipes_read_user_variables_from_the_environment(tree, tmp_path):
     eps = tmp_path / "mine"
     eps.mkdir()
