@@ -22,13 +22,15 @@ INSTALLED := $(VENV)/.installed-stamp
 
 include mk/vars.mk
 
-# 2 keeps both cores busy while a stage runs a single process (rerun logs, notebooks,
-# replays); each stage's output is printed when it ends, so JOBS=1 shows live progress.
-## Stages that `make all` runs at once (1: one by one, with live progress bars)
-JOBS ?= 2
+# Measured on 2 cores (quick profile, clean tree): JOBS=2 took 13:21 against 12:38 for one
+# stage at a time, since the heavy stages already use both cores and sharing them slowed
+# them more than overlapping the light ones gained; more cores are what JOBS is for. With
+# JOBS > 1 each stage's output is printed when it ends.
+## Stages that `make all` runs at once (default 1; more on machines with more cores)
+JOBS ?= 1
 $(if $(or $(call _drop,$(call _visible,$(JOBS)),0 1 2 3 4 5 6 7 8 9),$(filter 0%,$(JOBS)),\
   $(if $(JOBS),,empty)),$(error JOBS=$(JOBS): expected a whole number of stages, 1 or more))
-ifeq ($(strip $(MAKECMDGOALS)),all)
+ifeq ($(strip $(MAKECMDGOALS))$(JOBS),all$(filter-out 1,$(JOBS)))
 MAKEFLAGS += -j$(JOBS) --output-sync=target
 endif
 

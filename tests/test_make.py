@@ -133,10 +133,10 @@ def test_jobs_other_than_a_whole_number_are_refused(tree, value):
     assert "JOBS=" in r.stderr and not (tree / "injected").exists()
 
 
-def test_make_all_runs_stages_at_once_and_jobs_1_one_by_one(tree):
-    """`make all` puts -j JOBS (default 2) into MAKEFLAGS; other goals stay serial."""
-    for args, jobs in ((("all",), "-j2"), (("all", "JOBS=1"), "-j1"), (("all", "JOBS=3"), "-j3"),
-                       (("test",), None)):
+def test_make_all_runs_jobs_stages_at_once_and_other_goals_one_by_one(tree):
+    """`make all JOBS=N` puts -j N into MAKEFLAGS (default 1: none); other goals stay serial."""
+    for args, jobs in ((("all",), None), (("all", "JOBS=1"), None), (("all", "JOBS=3"), "-j3"),
+                       (("test", "JOBS=3"), None)):
         r = make(tree, "-p", "-n", *args)  # -p: the database, MAKEFLAGS after parsing
         flags = next(line for line in r.stdout.splitlines() if line.startswith("MAKEFLAGS ="))
         words = flags.split()
