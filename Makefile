@@ -30,8 +30,10 @@ include mk/vars.mk
 JOBS ?= 1
 $(if $(or $(call _drop,$(call _visible,$(JOBS)),0 1 2 3 4 5 6 7 8 9),$(filter 0%,$(JOBS)),\
   $(if $(JOBS),,empty)),$(error JOBS=$(JOBS): expected a whole number of stages, 1 or more))
-ifeq ($(strip $(MAKECMDGOALS))$(JOBS),all$(filter-out 1,$(JOBS)))
+ifeq ($(strip $(MAKECMDGOALS)),all)
+ifneq ($(JOBS),1)
 MAKEFLAGS += -j$(JOBS) --output-sync=target
+endif
 endif
 
 # Every command, script and notebook kernel imports this checkout's packages, whatever
@@ -105,7 +107,7 @@ all: $(INSTALLED) $(ALL_TARGETS) notices ## Run every stage on PROFILE (default 
 
 # The suite runs make itself: the variables exported to recipes (EPISODES, PROFILE, ...) must
 # not reach those nested runs as if a user had set them.
-TEST_UNSET := EPISODES PROFILE SEED ID FROM REPLACE FIRST_EPISODE_FILE
+TEST_UNSET := EPISODES PROFILE SEED ID FROM REPLACE JOBS
 test: $(INSTALLED) ## Install and run the test suite
 	env $(addprefix -u ,$(TEST_UNSET)) $(PY) -m pytest
 

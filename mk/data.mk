@@ -39,11 +39,9 @@ ifneq ($(strip $(file <$(EPISODE_LIST))),$(strip $(EPISODE_LIST_TEXT)))
 $(shell mkdir -p $(DERIVED))
 $(file >$(EPISODE_LIST),$(EPISODE_LIST_TEXT))
 endif
-# Episode files, listed when a recipe runs (after synth has written them).
-EPISODE_FILES = $(sort $(wildcard $(EPISODES)/*.mcap))
-# The same list, made by the shell of a recipe, NUL-separated in byte order: Make's own
-# $(wildcard) may answer from the folder listing it read before synth wrote the episodes
-# (it did under `make -j`), the shell reads the folder when the recipe runs.
+# The episode files, listed by the shell of a recipe when it runs (after synth has written
+# them), NUL-separated in byte order. Not Make's $(wildcard): it may answer from the folder
+# listing it read before synth wrote the episodes (it did under `make -j`).
 LIST_EPISODES = find -H "$$EPISODES" -maxdepth 1 -name '*.mcap' -print0 | LC_ALL=C sort -z
 
 # The file names go to the command through a file and xargs, never through a shell string.

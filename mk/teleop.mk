@@ -23,11 +23,11 @@ $(TELEOP_OUT)/replay_%.mcap $(TELEOP_OUT)/replay_%.latency.json \
 
 teleop: $(TELEOP_RUNS) ## Replay the first episode through TPS-PM and NA-PM (reports/teleop, reports/rrd)
 
-bench/results/teleop.json: export BENCH_EPISODES = $(wordlist 1,2,$(EPISODE_FILES))
+# The folder's first two episodes, appended by xargs after --episodes.
 bench/results/teleop.json: bench/teleop.py $(BENCH_TELEOP_SRC) $(TELEOP_INPUTS) \
     $(PROFILE_FILE) | $(INSTALLED)
-	$(PY) bench/teleop.py --episodes $$BENCH_EPISODES --maps $(MAPS) \
-	  --classifier $(TELEOP_MODEL) --profile "$$PROFILE" --out $@
+	$(LIST_EPISODES) | head -z -n 2 | xargs -0 $(PY) bench/teleop.py --maps $(MAPS) \
+	  --classifier $(TELEOP_MODEL) --profile "$$PROFILE" --out $@ --episodes
 
 .PHONY: teleop
 ifeq ($(MAPPING_ON),1)
