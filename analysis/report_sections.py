@@ -573,7 +573,10 @@ def simulation_section(inp: Inputs) -> Section:
         sec.blocks.append(table(pd.read_csv(fit).round(3), "Paper vs simulated: fit on one "
                                 "mapping, predict the other", "median/atm per task; 95% "
                                 "interval over simulated cohorts of 5; hit = inside and within "
-                                f"±30%{world} (reports/simulation/fit.json)"))
+                                f"±30%{world}; log_sd_paper / log_sd_sim: spread between "
+                                "people (SD of log s/atm); half_width_at_paper_spread: the "
+                                "interval of 5 such people, band_reachable if within ±30% "
+                                "(reports/simulation/fit.json)"))
         if fit.with_suffix(".png").is_file():
             sec.blocks.append(figure(fit.with_suffix(".png"), "Paper vs simulated, per task "
                                      "and mapping", "crosses: the paper's p1-p5; bars: 95% "

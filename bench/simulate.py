@@ -11,7 +11,10 @@ Measured in one run:
   the fitted physics cohort (θ of the NA-PM fit) with the ideal hand-state source and with
   the classifier (bank replay of ``--classifier``);
 - ``oos_hits_tps_from_na`` / ``oos_hits_na_from_tps``: `simulate fit` (profile
-  ``simulate.fit``), which also writes reports/simulation/fit.{json,csv,png}.
+  ``simulate.fit``), which also writes reports/simulation/fit.{json,csv,png};
+  ``oos_band_reachable_*``: of the same tasks, those where a cohort of 5 drawn from a
+  population with the paper's own between-person spread would have a 95 % interval within
+  the hit band (the most hits a model as varied as the paper's people can have).
 """
 
 from __future__ import annotations
@@ -120,11 +123,17 @@ def main() -> int:
     write_fit(doc, args.reports)
     res["oos_hits_tps_from_na"] = doc["oos_hits_tps_from_na"]
     res["oos_hits_na_from_tps"] = doc["oos_hits_na_from_tps"]
+    # tasks whose 5-person interval could be within the hit band at the paper's own
+    # between-person spread (pipeline.simulate.fit.median_half_width)
+    res["oos_band_reachable_tps_from_na"] = doc["tps_from_na"]["band_reachable_tasks"]
+    res["oos_band_reachable_na_from_tps"] = doc["na_from_tps"]["band_reachable_tasks"]
     res["fit_theta_na"] = doc["tps_from_na"]["theta"]
     res["fit_theta_tps"] = doc["na_from_tps"]["theta"]
     res["failed_attempt_fraction_ideal_rules"] = doc["tps_from_na"]["failed_attempt_fraction"]
     print(f"out of sample: {res['oos_hits_tps_from_na']}/5 TPS from NA, "
-          f"{res['oos_hits_na_from_tps']}/5 NA from TPS")
+          f"{res['oos_hits_na_from_tps']}/5 NA from TPS (band reachable at the paper's spread: "
+          f"{res['oos_band_reachable_tps_from_na']}/5 and "
+          f"{res['oos_band_reachable_na_from_tps']}/5)")
 
     # the same attempts again by the fitted participants (θ of the NA-PM fit): does the rule
     # world agree with physics on the model that is used?

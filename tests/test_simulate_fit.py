@@ -95,3 +95,38 @@ def test_fit_without_the_paper_participants_is_one_line_exit_2(tmp_path):
                 str(tmp_path / "out"))
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
     assert "no paper participants" in r.stderr and not (tmp_path / "out").exists()
+
+
+def test_half_width_of_a_five_person_median_is_the_order_statistics():
+    from pipeline.simulate.fit import median_half_width
+
+    rng = np.random.default_rng(3)
+    for sd in (0.1, 0.33, 0.6):
+        med = np.exp(np.median(sd * rng.standard_normal((200_000, 5)), axis=1))
+        lo, hi = np.percentile(med, [2.5, 97.5])
+        assert median_half_width(sd) == pytest.approx((hi - lo) / 2, rel=0.02)
+    assert median_half_width(0.0) == 0.0
+    assert np.isnan(median_half_width(float("nan")))
+    # wider with more spread, narrower with more people
+    assert median_half_width(0.2) < median_half_width(0.3)
+    assert median_half_width(0.3, n=15) < median_half_width(0.3)
+
+
+def test_spread_cells_compare_the_pool_with_the_paper_people():
+    from pipeline.simulate.fit import log_sd, spread_cells
+
+    paper = [[2.0, 3.0, 4.5, 3.5, 5.0]] * 5
+    sessions = [{"duration_s": [4.0 * a] * 5, "failures": [0] * 5} for a in (0.9, 1.0, 1.1)]
+    cells = spread_cells([{"task": t} for t in range(1, 6)], paper, sessions, 0.3)
+    assert cells[0]["log_sd_paper"] == pytest.approx(np.log(paper[0]).std(ddof=1))
+    assert cells[0]["log_sd_sim"] == pytest.approx(np.log([0.9, 1.0, 1.1]).std(ddof=1))
+    assert cells[0]["band_reachable"] is False  # that spread is wider than +-30 % for five
+    assert log_sd([np.nan, 3.0]) != log_sd([np.nan, 3.0])  # one value: no spread
+
+
+def test_targets_hold_every_paper_person_per_task():
+    t = paper_targets(ROOT / "dataset" / "participants")
+    for m in ("NA-PM", "TPS-PM"):
+        per = t[m]["per_person_atm"]
+        assert [len(v) for v in per] == [5] * 5  # every person succeeded every task once
+        assert np.allclose(np.median(per, axis=1), t[m]["median_per_atm"])

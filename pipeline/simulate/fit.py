@@ -108,9 +108,54 @@ def paper_targets(root: Path) -> dict[str, Any]:
         med = [float(o[o["task"] == t]["duration_s"].median()) / ATM[t] for t in TASK_IDS]
         t_m = tr[tr["mapping"] == m]
         fails = [int((t_m[t_m["task"] == t]["outcome"] == "fail").sum()) for t in TASK_IDS]
+        per_person = [(o[o["task"] == t].groupby("participant")["duration_s"].median()
+                       / ATM[t]).tolist() for t in TASK_IDS]
         res[m] = {"median_per_atm": med, "failures": fails,
-                  "attempts": [int((t_m["task"] == t).sum()) for t in TASK_IDS]}
+                  "attempts": [int((t_m["task"] == t).sum()) for t in TASK_IDS],
+                  "per_person_atm": per_person}
     return res
+
+
+def log_sd(values: Any) -> float:
+    """Between-person spread: SD (ddof 1) of the log of the finite positive ``values``
+    (s per atomic movement, one per person); NaN below two values."""
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v) & (v > 0)]
+    return float(np.log(v).std(ddof=1)) if len(v) >= 2 else math.nan
+
+
+def median_half_width(sd: float, n: int = COHORT_N, level: float = 0.95) -> float:
+    """Relative half-width of the ``level`` interval of the median of ``n`` people (n odd)
+    drawn from a log-normal population of between-person log-SD ``sd``: (hi - lo) / 2 over
+    the population median.
+
+    Exact, not simulated: the median of n standard normals is their ((n+1)/2)-th order
+    statistic, whose quantile q is ``norm.ppf(beta.ppf(q, k, n + 1 - k))``.
+    """
+    from scipy.stats import beta, norm
+
+    if not np.isfinite(sd):
+        return math.nan
+    k = (n + 1) // 2
+    lo, hi = (float(norm.ppf(beta.ppf(q, k, n + 1 - k))) for q in
+              ((1 - level) / 2, (1 + level) / 2))
+    return float((math.exp(sd * hi) - math.exp(sd * lo)) / 2)
+
+
+def spread_cells(cells: list[dict[str, Any]], paper_per_person: list[list[float]],
+                 sessions: list[dict[str, Any]], band: float) -> list[dict[str, Any]]:
+    """``cells`` with the between-person spread beside each interval: the paper's and the
+    pool's log-SD of per-person s/atm, and the half-width a cohort of 5 would have at the
+    paper's spread (``band_reachable``: whether that is within the hit band)."""
+    D = np.array([s["duration_s"] for s in sessions], dtype=float)
+    out = []
+    for i, c in enumerate(cells):
+        sd_p = log_sd(paper_per_person[i])
+        hw = median_half_width(sd_p)
+        out.append({**c, "log_sd_paper": sd_p, "log_sd_sim": log_sd(D[:, i]),
+                    "half_width_at_paper_spread": hw,
+                    "band_reachable": bool(np.isfinite(hw) and hw <= band)})
+    return out
 
 
 def scale_traits(sp: Any, theta: dict[str, float]) -> Any:
@@ -284,8 +329,12 @@ def fit_and_predict(fit_mapping: str, targets: dict[str, Any], pool: Pool, fc: F
     pred_sess = pool.run(theta, other)
     rng = np.random.default_rng(fc.seed + 1)
     y_o = np.array(targets[other]["median_per_atm"])
-    pred = interval_cells(y_o, cohort_medians(pred_sess, fc.cohorts, rng), fc.hit_band)
-    fitted = interval_cells(y, cohort_medians(fit_sess, fc.cohorts, rng), fc.hit_band)
+    pred = spread_cells(interval_cells(y_o, cohort_medians(pred_sess, fc.cohorts, rng),
+                                       fc.hit_band),
+                        targets[other]["per_person_atm"], pred_sess, fc.hit_band)
+    fitted = spread_cells(interval_cells(y, cohort_medians(fit_sess, fc.cohorts, rng),
+                                         fc.hit_band),
+                          targets[fit_mapping]["per_person_atm"], fit_sess, fc.hit_band)
     fails, n_att = {}, {}
     for m, ses in ((fit_mapping, fit_sess), (other, pred_sess)):
         fails[m], n_att[m] = failure_counts(ses)
@@ -294,6 +343,7 @@ def fit_and_predict(fit_mapping: str, targets: dict[str, Any], pool: Pool, fc: F
     return {"fit_on": fit_mapping, "predict": other, "theta": theta, "loglik": ll,
             "grid": grid, "fitted": fitted, "predicted": pred,
             "hits": int(sum(c["hit"] for c in pred)),
+            "band_reachable_tasks": int(sum(c["band_reachable"] for c in pred)),
             "predicted_failures_per_5": pred_fail,
             "paper_failures": targets[other]["failures"],
             "failed_attempt_fraction": {m: fails[m] / max(n_att[m], 1) for m in n_att},
