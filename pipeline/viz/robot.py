@@ -79,15 +79,24 @@ def _quat_z_to(d: np.ndarray) -> np.ndarray:
     return Rotation.from_rotvec(axis / s * ang).as_quat()
 
 
-def log_frame(rec: rr.RecordingStream, pos: np.ndarray, rot: np.ndarray, gap: float,
-              tail: float = 0.15) -> None:
-    """One frame: each link's transform (parent-free, base frame) and the finger pads."""
+def log_frames(rec: rr.RecordingStream, times: list[Any], pos: np.ndarray, rot: np.ndarray,
+               gap: np.ndarray, tail: float = 0.15) -> None:
+    """Every frame at once (rerun's columnar ``send_columns``, one call per entity instead
+    of one per frame): each link's transform (parent-free, base frame), pos (n, 7, 3) m and
+    rot (n, 7, 3, 3) from :func:`link_poses`, and the finger pads at gap (n,) m."""
+    n = len(gap)
     for i in range(6):
-        q = Rotation.from_matrix(rot[i]).as_quat()
-        rec.log(f"robot/arm/link{i + 1}",
-                rr.Transform3D(translation=pos[i], rotation=rr.Quaternion(xyzw=q)))
-    h = min(max(gap / 2, 0.0), HALF_STROKE)
+        q = Rotation.from_matrix(rot[:, i]).as_quat()  # (n, 4) xyzw
+        rec.send_columns(f"robot/arm/link{i + 1}", indexes=times,
+                         columns=rr.Transform3D.columns(translation=pos[:, i], quaternion=q))
+    h = np.clip(np.asarray(gap, float) / 2, 0.0, HALF_STROKE)
+    centers = np.zeros((n, 2, 3))
+    centers[:, 0, 0], centers[:, 1, 0] = h + 0.006, -h - 0.006
+    centers[:, :, 2] = tail
     rec.log("robot/arm/link6/pads",
-            rr.Boxes3D(centers=[[h + 0.006, 0, tail], [-h - 0.006, 0, tail]],
-                       half_sizes=[[0.006, PAD_WIDTH_M / 2, 0.02]] * 2,
-                       colors=[[30, 30, 30]] * 2, labels=[f"gap {gap * 1000:.0f} mm", ""]))
+            rr.Boxes3D.from_fields(half_sizes=[[0.006, PAD_WIDTH_M / 2, 0.02]] * 2,
+                                   colors=[[30, 30, 30]] * 2), static=True)
+    labels = [x for g in gap for x in (f"gap {g * 1000:.0f} mm", "")]
+    rec.send_columns("robot/arm/link6/pads", indexes=times,
+                     columns=rr.Boxes3D.columns(centers=centers.reshape(-1, 3),
+                                                labels=labels).partition([2] * n))

@@ -95,27 +95,40 @@ def log_trial(result: Any, scene: Any, out: str | Path, name: str = "trial",
     Q = joints if joints is not None else viz_robot.joints_from_tcp(tcp)
     link_pos, link_rot = viz_robot.link_poses(Q)
     viz_robot.log_static(rec)
-    for i in range(0, len(tcp), every):
-        rec.set_time("frame", sequence=i)
-        rec.set_time("time", duration=i / 30.0)
-        rec.log("robot/gripper", rr.Points3D([tcp[i]], radii=0.008,
-                                             colors=[[220, 60, 60] if lg["closed"][i]
-                                                     else [60, 160, 60]]))
-        rec.log("robot/target", rr.Points3D([lg["target"][i]], radii=0.004))
-        cubes = lg["cubes"][i]
-        rot = ([rr.Quaternion(xyzw=[*q[1:], q[0]]) for q in cube_quats[i]]
-               if cube_quats is not None else None)
-        rec.log("robot/cubes", rr.Boxes3D(centers=cubes, half_sizes=[[half] * 3] * len(cubes),
-                                          labels=list(result.cube_names), quaternions=rot))
-        viz_robot.log_frame(rec, link_pos[i], link_rot[i], float(lg["gap"][i]))
-        rec.log("user/hand", rr.Points3D([u[i], um[i]], radii=[0.01, 0.006],
-                                         labels=["intended", "measured"]))
-        rec.log("gripper/gap_m", rr.Scalars(float(lg["gap"][i])))
-        rec.log("gripper/closed", rr.Scalars(float(lg["closed"][i])))
-        rec.log("gripper/closure", rr.Scalars(float(lg["closure"][i])))
-        p = float(lg["p"][i])
-        if np.isfinite(p):
-            rec.log("gripper/p_closed", rr.Scalars(p))
+    # every frame at once through rerun's columnar API (one call per entity, not per frame)
+    idx = np.arange(0, len(tcp), every)
+    n = len(idx)
+    times = [rr.TimeColumn("frame", sequence=idx), rr.TimeColumn("time", duration=idx / 30.0)]
+    closed = np.asarray(lg["closed"], bool)[idx]
+    rec.log("robot/gripper", rr.Points3D.from_fields(radii=0.008), static=True)
+    rec.send_columns("robot/gripper", indexes=times, columns=rr.Points3D.columns(
+        positions=tcp[idx], colors=np.where(closed[:, None], [220, 60, 60], [60, 160, 60])))
+    rec.log("robot/target", rr.Points3D.from_fields(radii=0.004), static=True)
+    rec.send_columns("robot/target", indexes=times,
+                     columns=rr.Points3D.columns(positions=np.asarray(lg["target"])[idx]))
+    cubes = np.asarray(lg["cubes"], float)[idx]  # (n, c, 3)
+    c = cubes.shape[1]
+    rec.log("robot/cubes", rr.Boxes3D.from_fields(half_sizes=[[half] * 3] * c,
+                                                  labels=list(result.cube_names)), static=True)
+    quat = (None if cube_quats is None  # wxyz -> xyzw
+            else np.asarray(cube_quats, float)[idx][..., [1, 2, 3, 0]].reshape(-1, 4))
+    rec.send_columns("robot/cubes", indexes=times, columns=rr.Boxes3D.columns(
+        centers=cubes.reshape(-1, 3), quaternions=quat).partition([c] * n))
+    viz_robot.log_frames(rec, times, link_pos[idx], link_rot[idx],
+                         np.asarray(lg["gap"], float)[idx])
+    rec.log("user/hand", rr.Points3D.from_fields(radii=[0.01, 0.006],
+                                                labels=["intended", "measured"]), static=True)
+    rec.send_columns("user/hand", indexes=times, columns=rr.Points3D.columns(
+        positions=np.stack([u[idx], um[idx]], 1).reshape(-1, 3)).partition([2] * n))
+    for key, col in (("gap_m", "gap"), ("closed", "closed"), ("closure", "closure")):
+        rec.send_columns(f"gripper/{key}", indexes=times,
+                         columns=rr.Scalars.columns(scalars=np.asarray(lg[col], float)[idx]))
+    p = np.asarray(lg["p"], float)[idx]
+    seen = np.isfinite(p)  # no reading while the hand is lost
+    rec.send_columns("gripper/p_closed",
+                     indexes=[rr.TimeColumn("frame", sequence=idx[seen]),
+                              rr.TimeColumn("time", duration=idx[seen] / 30.0)],
+                     columns=rr.Scalars.columns(scalars=p[seen]))
     for f, events in sorted(by_frame.items()):
         rec.set_time("frame", sequence=f)
         rec.set_time("time", duration=f / 30.0)
