@@ -130,3 +130,31 @@ def test_targets_hold_every_paper_person_per_task():
         per = t[m]["per_person_atm"]
         assert [len(v) for v in per] == [5] * 5  # every person succeeded every task once
         assert np.allclose(np.median(per, axis=1), t[m]["median_per_atm"])
+
+
+def test_pace_spread_scales_each_person_by_their_own_lognormal_factor():
+    from pipeline.simulate.fit import TIME_TRAITS, pace_factor
+
+    people = participants(40)
+    assert all(pace_factor(sp, 0.0) == 1.0 for sp in people)
+    f = np.log([pace_factor(sp, 0.3) for sp in people])
+    assert f.std(ddof=1) == pytest.approx(0.3, rel=0.3) and abs(f.mean()) < 0.15
+    assert np.allclose(np.log([pace_factor(sp, 0.6) for sp in people]), 2 * f)  # same z
+    th = {"time": 1.0, "noise": 1.0, "tol": 1.0, "affine": 1.0, "learn": 1.0, "spread": 0.3}
+    sp = people[0]
+    s2 = scale_traits(sp, th).traits
+    k = pace_factor(sp, 0.3)
+    for name in TIME_TRAITS:
+        assert getattr(s2, name) == pytest.approx(k * getattr(sp.traits, name))
+    assert s2.sdn == sp.traits.sdn and s2.jitter_m == sp.traits.jitter_m
+
+
+def test_cohort_log_sds_are_the_spread_of_the_same_cohorts_as_the_medians():
+    from pipeline.simulate.fit import cohort_log_sds
+
+    sessions = [{"duration_s": [4.0 * k, 12.0 * k, 8.0, 8.0, np.nan]} for k in (1.0, 2.0, 4.0)]
+    sds = cohort_log_sds(sessions, 200, np.random.default_rng(0))
+    idx = np.random.default_rng(0).integers(0, 3, (200, 5))
+    want = np.log(np.array([1.0, 2.0, 4.0])[idx]).std(axis=1, ddof=1)
+    assert np.allclose(sds[:, 0], want) and np.allclose(sds[:, 1], want)
+    assert np.allclose(sds[:, 2:4], 0.0) and np.isnan(sds[:, 4]).all()

@@ -175,6 +175,7 @@ def _remove_stale(folder: Path) -> None:
 def _trial(args: argparse.Namespace) -> int:
     from pipeline.mapping.mapfile import load_map
     from pipeline.simulate.cohort import (
+        _hand_calibration,
         _model,
         _workspace,
         attempt_rng,
@@ -208,9 +209,12 @@ def _trial(args: argparse.Namespace) -> int:
     mapping = from_pose_map(pm, mapping_arg, sp, ws, clamp)
     tcfg = teleop_config(args.profile)
     rng = attempt_rng(cfg, sp, MAPPINGS.index(mapping_arg), task.number, args.attempt)
+    hand_cal = None
     if cfg.hand_source == "classifier":
         bank = record_bank(sp, _model(str(res.classifier), tcfg), cfg.bank_frames, cfg.seed,
                            tcfg.crop)
+        if cfg.hand_calibration:  # the participant's own threshold, as in the cohort
+            tcfg, hand_cal = _hand_calibration(sp, res, tcfg)
         hands: Any = ReplayHandState(bank, rng)
     else:
         hands = IdealHandState(int(round(sp.person.closing_frames)))
@@ -224,6 +228,7 @@ def _trial(args: argparse.Namespace) -> int:
         runner.world.keep_frames = args.rrd is not None
     r = runner.run()
     record = {**r.summary(), "participant": sp.pid, "map": str(args.map or "calibrated"),
+              "hand_calibration": hand_cal,
               "moves": r.moves, "events": r.events}
     if args.json is not None:
         write_json(args.json, record)

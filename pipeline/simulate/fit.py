@@ -5,8 +5,8 @@ median of the timed successes divided by the task's minimal atomic movements (th
 row printed as "mean/atm" is median/atm, docs/study.md), and the failed attempts.
 
 **Free parameters** θ, multipliers of every simulated participant's traits
-(:class:`~pipeline.simulate.participant.MotorTraits`), so the spread between people stays
-the generator's:
+(:class:`~pipeline.simulate.participant.MotorTraits`), the same for everyone except
+``spread``, which widens the spread between people beyond the generator's:
 
 - ``time``: movement time and pauses (Fitts intercept and slope, planning, reaction,
   checking, gripper check);
@@ -21,13 +21,19 @@ the generator's:
   learning time constant. NA-PM is affine inside the workspace, so these two do not act on
   NA-PM and are fixed at 1 when fitting it (the prediction of TPS-PM then carries the
   model's own assumption); they are fitted when fitting TPS-PM (the data decide the
-  TPS-PM penalty).
+  TPS-PM penalty);
+- ``spread``: how much people differ in pace beyond the generator's spread: each person's
+  time traits are multiplied by their own factor exp(spread z), z ~ N(0, 1) from their
+  body's seed (:func:`pace_factor`). The paper's five people differ by up to 2.5x in
+  s/atm, the generator's by far less (docs/simulation.md).
 
 **Method** (simulation-based synthetic likelihood, Wood 2010, on a grid): for each θ of the
 grid, a pool of ``pool`` simulated participants runs the fitted mapping's session (ideal
 hand-state source, no classifier errors; the profile's task world); ``cohorts`` cohorts of 5
 are resampled from the pool; per task the mean and std of the cohort's median/atm give a
-Gaussian likelihood of the paper's five values, and the pool's failed fraction of attempts
+Gaussian likelihood of the paper's five values, the same of the cohorts' between-person
+log-SD (:func:`cohort_log_sds`) of the paper's five people's log-SD per task, and the pool's
+failed fraction of attempts
 (over the tasks, with a Jeffreys prior) a binomial likelihood of the paper's failed attempts
 of that mapping. The grid point of highest summed log likelihood is θ̂ (no hand-tuning).
 ``world`` picks the task world of the fit (the profile's trial world when unset).
@@ -62,7 +68,9 @@ if TYPE_CHECKING:
 COHORT_N: Final[int] = 5  # the paper's participants
 ATM: Final[dict[int, int]] = {1: 4, 2: 12, 3: 8, 4: 8, 5: 8}  # paper §7.2
 TASK_IDS: Final[tuple[int, ...]] = (1, 2, 3, 4, 5)
-PARAMS: Final[tuple[str, ...]] = ("time", "noise", "tol", "affine", "learn")
+PARAMS: Final[tuple[str, ...]] = ("time", "noise", "tol", "affine", "learn", "spread")
+TIME_TRAITS: Final[tuple[str, ...]] = ("fitts_a", "fitts_b", "plan_s", "react_s", "check_s",
+                                       "grip_check_s")
 CENTRAL_TASKS: Final[tuple[int, ...]] = (1, 2, 4)
 BOUNDARY_TASK: Final[int] = 5
 
@@ -79,6 +87,7 @@ class FitConfig:
     tol: tuple[float, ...] = (1.0,)
     affine: tuple[float, ...] = (0.0, 1.0)  # only for the TPS-PM fit (see the docstring)
     learn: tuple[float, ...] = (1.0,)
+    spread: tuple[float, ...] = (0.0,)  # log-SD of each person's extra pace factor
     hit_band: float = 0.30  # an interval wider than +-30 % of the paper's value is no hit
     jobs: int = 2
     world: str | None = None  # "physics" or "rules"; None: the profile's simulate.trial.world
@@ -161,16 +170,23 @@ def spread_cells(cells: list[dict[str, Any]], paper_per_person: list[list[float]
 def scale_traits(sp: Any, theta: dict[str, float]) -> Any:
     """The participant with its traits multiplied by θ (see the module docstring)."""
     t = sp.traits
-    k = theta["time"]
+    k = theta["time"] * pace_factor(sp, theta.get("spread", 0.0))
     new = dataclasses.replace(
-        t, fitts_a=t.fitts_a * k, fitts_b=t.fitts_b * k, plan_s=t.plan_s * k,
-        react_s=t.react_s * k, check_s=t.check_s * k, grip_check_s=t.grip_check_s * k,
+        t, **{name: getattr(t, name) * k for name in TIME_TRAITS},
         sdn=t.sdn * theta["noise"], perceive_m=t.perceive_m * theta["noise"],
         jitter_m=t.jitter_m * theta["noise"],
         tol_scale=t.tol_scale * theta["tol"],
         alpha0=1.0 - (1.0 - t.alpha0) * theta["affine"],
         learn_tau_s=t.learn_tau_s * theta["learn"])
     return dataclasses.replace(sp, traits=new)
+
+
+def pace_factor(sp: Any, spread: float) -> float:
+    """The person's own pace, exp(spread * z) with z ~ N(0, 1) drawn from their body's seed
+    (the same z at every grid point and in both mappings): how much slower or faster than
+    the generator's traits they move, pause and check. 0: the generator's spread only."""
+    z = np.random.default_rng(np.random.SeedSequence([sp.person.seed, 0x9ACE])).standard_normal()
+    return float(math.exp(spread * z))
 
 
 def _calibrate(args: tuple[Any, str]) -> Any:
@@ -257,6 +273,20 @@ def cohort_medians(sessions: list[dict[str, Any]], n_cohorts: int,
     return med / np.array([ATM[t] for t in TASK_IDS])
 
 
+def cohort_log_sds(sessions: list[dict[str, Any]], n_cohorts: int,
+                   rng: np.random.Generator) -> np.ndarray:
+    """(n_cohorts, 5) between-person log-SD of s/atm per task in the same resampled cohorts
+    as :func:`cohort_medians` for the same ``rng`` state (NaN below two successes)."""
+    D = np.array([s["duration_s"] for s in sessions], dtype=float)
+    idx = rng.integers(0, len(D), (n_cohorts, COHORT_N))
+    with np.errstate(all="ignore"):
+        import warnings
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            return np.nanstd(np.log(D[idx]), axis=1, ddof=1)  # the atm scale cancels
+
+
 def synthetic_loglik(y: np.ndarray, sims: np.ndarray) -> float:
     """Gaussian synthetic log likelihood of the five values ``y`` under simulated (k, 5)."""
     mu = np.nanmean(sims, axis=0)
@@ -299,7 +329,7 @@ def interval_cells(y: np.ndarray, sims: np.ndarray, band: float) -> list[dict[st
 def _grid(fc: FitConfig, mapping: str) -> list[dict[str, float]]:
     axes = {"time": fc.time, "noise": fc.noise, "tol": fc.tol,
             "affine": fc.affine if mapping == "TPS-PM" else (1.0,),
-            "learn": fc.learn if mapping == "TPS-PM" else (1.0,)}
+            "learn": fc.learn if mapping == "TPS-PM" else (1.0,), "spread": fc.spread}
     return [dict(zip(PARAMS, v, strict=True))
             for v in itertools.product(*(axes[p] for p in PARAMS))]
 
@@ -309,6 +339,7 @@ def fit_and_predict(fit_mapping: str, targets: dict[str, Any], pool: Pool, fc: F
     """Grid fit on ``fit_mapping``'s paper values, prediction of the other mapping."""
     other = "TPS-PM" if fit_mapping == "NA-PM" else "NA-PM"
     y = np.array(targets[fit_mapping]["median_per_atm"])
+    y_sd = np.array([log_sd(v) for v in targets[fit_mapping]["per_person_atm"]])
     paper_failed = int(sum(targets[fit_mapping]["failures"]))
     paper_attempts = int(sum(targets[fit_mapping]["attempts"]))
     grid = []
@@ -316,10 +347,13 @@ def fit_and_predict(fit_mapping: str, targets: dict[str, Any], pool: Pool, fc: F
     for theta in _grid(fc, fit_mapping):
         sess = pool.run(theta, fit_mapping)
         sims = cohort_medians(sess, fc.cohorts, np.random.default_rng(fc.seed))
+        sds = cohort_log_sds(sess, fc.cohorts, np.random.default_rng(fc.seed))
         ll_time = synthetic_loglik(y, sims)
+        ll_spread = synthetic_loglik(y_sd, sds)
         ll_fail = failure_loglik(paper_failed, paper_attempts, sess)
-        ll = ll_time + ll_fail
-        grid.append({**theta, "loglik": ll, "loglik_timings": ll_time, "loglik_failures": ll_fail,
+        ll = ll_time + ll_spread + ll_fail
+        grid.append({**theta, "loglik": ll, "loglik_timings": ll_time,
+                     "loglik_spread": ll_spread, "loglik_failures": ll_fail,
                      "failed_fraction": _failed_fraction(sess),
                      "sim_mean": np.nanmean(sims, axis=0).round(4).tolist()})
         if best is None or ll > best[0]:
