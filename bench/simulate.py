@@ -14,7 +14,9 @@ Measured in one run:
   ``simulate.fit``), which also writes reports/simulation/fit.{json,csv,png};
   ``oos_band_reachable_*``: of the same tasks, those where a cohort of 5 drawn from a
   population with the paper's own between-person spread would have a 95 % interval within
-  the hit band (the most hits a model as varied as the paper's people can have).
+  the hit band (the most hits a model as varied as the paper's people can have);
+  ``oos_hits_at_paper_spread_*``: tasks with the paper's value inside an interval no wider
+  than that 5-person interval at the paper's spread.
 """
 
 from __future__ import annotations
@@ -127,13 +129,19 @@ def main() -> int:
     # between-person spread (pipeline.simulate.fit.median_half_width)
     res["oos_band_reachable_tps_from_na"] = doc["tps_from_na"]["band_reachable_tasks"]
     res["oos_band_reachable_na_from_tps"] = doc["na_from_tps"]["band_reachable_tasks"]
+    # a hit rule that a model as varied as the paper's people can meet: inside, and the
+    # interval no wider than a 5-person interval at the paper's spread
+    res["oos_hits_at_paper_spread_tps_from_na"] = doc["tps_from_na"]["hits_at_paper_spread"]
+    res["oos_hits_at_paper_spread_na_from_tps"] = doc["na_from_tps"]["hits_at_paper_spread"]
     res["fit_theta_na"] = doc["tps_from_na"]["theta"]
     res["fit_theta_tps"] = doc["na_from_tps"]["theta"]
     res["failed_attempt_fraction_ideal_rules"] = doc["tps_from_na"]["failed_attempt_fraction"]
     print(f"out of sample: {res['oos_hits_tps_from_na']}/5 TPS from NA, "
           f"{res['oos_hits_na_from_tps']}/5 NA from TPS (band reachable at the paper's spread: "
           f"{res['oos_band_reachable_tps_from_na']}/5 and "
-          f"{res['oos_band_reachable_na_from_tps']}/5)")
+          f"{res['oos_band_reachable_na_from_tps']}/5; hits at the paper's spread: "
+          f"{res['oos_hits_at_paper_spread_tps_from_na']}/5 and "
+          f"{res['oos_hits_at_paper_spread_na_from_tps']}/5)")
 
     # the same attempts again by the fitted participants (θ of the NA-PM fit): does the rule
     # world agree with physics on the model that is used?

@@ -121,6 +121,12 @@ def test_spread_cells_compare_the_pool_with_the_paper_people():
     assert cells[0]["log_sd_paper"] == pytest.approx(np.log(paper[0]).std(ddof=1))
     assert cells[0]["log_sd_sim"] == pytest.approx(np.log([0.9, 1.0, 1.1]).std(ddof=1))
     assert cells[0]["band_reachable"] is False  # that spread is wider than +-30 % for five
+    hw = cells[0]["half_width_at_paper_spread"]
+    inside = spread_cells([{"task": 1, "inside": True, "half_width_rel": hw - 0.01},
+                           {"task": 2, "inside": True, "half_width_rel": hw + 0.01},
+                           {"task": 3, "inside": False, "half_width_rel": 0.05}] + [{}] * 2,
+                          paper, sessions, 0.3)
+    assert [c["hit_at_paper_spread"] for c in inside[:3]] == [True, False, False]
     assert log_sd([np.nan, 3.0]) != log_sd([np.nan, 3.0])  # one value: no spread
 
 

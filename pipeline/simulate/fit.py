@@ -155,7 +155,8 @@ def spread_cells(cells: list[dict[str, Any]], paper_per_person: list[list[float]
                  sessions: list[dict[str, Any]], band: float) -> list[dict[str, Any]]:
     """``cells`` with the between-person spread beside each interval: the paper's and the
     pool's log-SD of per-person s/atm, and the half-width a cohort of 5 would have at the
-    paper's spread (``band_reachable``: whether that is within the hit band)."""
+    paper's spread (``band_reachable``: whether that is within the hit band;
+    ``hit_at_paper_spread``: inside, and no wider than that interval)."""
     D = np.array([s["duration_s"] for s in sessions], dtype=float)
     out = []
     for i, c in enumerate(cells):
@@ -163,7 +164,9 @@ def spread_cells(cells: list[dict[str, Any]], paper_per_person: list[list[float]
         hw = median_half_width(sd_p)
         out.append({**c, "log_sd_paper": sd_p, "log_sd_sim": log_sd(D[:, i]),
                     "half_width_at_paper_spread": hw,
-                    "band_reachable": bool(np.isfinite(hw) and hw <= band)})
+                    "band_reachable": bool(np.isfinite(hw) and hw <= band),
+                    "hit_at_paper_spread": bool(c.get("inside", False) and np.isfinite(hw)
+                                                and c["half_width_rel"] <= hw)})
     return out
 
 
@@ -378,6 +381,7 @@ def fit_and_predict(fit_mapping: str, targets: dict[str, Any], pool: Pool, fc: F
             "grid": grid, "fitted": fitted, "predicted": pred,
             "hits": int(sum(c["hit"] for c in pred)),
             "band_reachable_tasks": int(sum(c["band_reachable"] for c in pred)),
+            "hits_at_paper_spread": int(sum(c["hit_at_paper_spread"] for c in pred)),
             "predicted_failures_per_5": pred_fail,
             "paper_failures": targets[other]["failures"],
             "failed_attempt_fraction": {m: fails[m] / max(n_att[m], 1) for m in n_att},
