@@ -108,8 +108,8 @@ all: $(INSTALLED) $(ALL_TARGETS) notices ## Run every stage on PROFILE (default 
 # The suite runs make itself: the variables exported to recipes (EPISODES, PROFILE, ...) must
 # not reach those nested runs as if a user had set them.
 TEST_UNSET := EPISODES PROFILE SEED ID FROM REPLACE JOBS
-# Two workers (pytest-xdist), whole modules per worker so module fixtures are built once;
-# tests/conftest.py starts the slow ones first (606 -> 462 s on 2 cores before that order).
+# Two workers (pytest-xdist), whole modules per worker so module fixtures are built once
+# (606 s in one process -> 462-479 s on 2 cores, measured).
 test: $(INSTALLED) ## Install and run the test suite
 	env $(addprefix -u ,$(TEST_UNSET)) $(PY) -m pytest -n 2 --dist loadscope
 
