@@ -261,18 +261,27 @@ class Pool:
         return [_session(a) for a in args]
 
 
+def _resampled(sessions: list[dict[str, Any]], n_cohorts: int,
+               rng: np.random.Generator) -> np.ndarray:
+    """(n_cohorts, 5 people, 5 tasks) durations of cohorts of 5 resampled from the pool."""
+    D = np.array([s["duration_s"] for s in sessions], dtype=float)  # (pool, 5)
+    return D[rng.integers(0, len(D), (n_cohorts, COHORT_N))]
+
+
+def _quietly(reduce: Any, x: np.ndarray) -> np.ndarray:
+    """``reduce(x)`` over the cohort's people without NaN warnings (a task all failed)."""
+    import warnings
+
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return reduce(x)
+
+
 def cohort_medians(sessions: list[dict[str, Any]], n_cohorts: int,
                    rng: np.random.Generator) -> np.ndarray:
     """(n_cohorts, 5) median/atm per task of cohorts of 5 resampled from the pool (NaN where
     all five failed a task)."""
-    D = np.array([s["duration_s"] for s in sessions], dtype=float)  # (pool, 5)
-    idx = rng.integers(0, len(D), (n_cohorts, COHORT_N))
-    with np.errstate(all="ignore"):
-        import warnings
-
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            med = np.nanmedian(D[idx], axis=1)
+    med = _quietly(lambda x: np.nanmedian(x, axis=1), _resampled(sessions, n_cohorts, rng))
     return med / np.array([ATM[t] for t in TASK_IDS])
 
 
@@ -280,14 +289,8 @@ def cohort_log_sds(sessions: list[dict[str, Any]], n_cohorts: int,
                    rng: np.random.Generator) -> np.ndarray:
     """(n_cohorts, 5) between-person log-SD of s/atm per task in the same resampled cohorts
     as :func:`cohort_medians` for the same ``rng`` state (NaN below two successes)."""
-    D = np.array([s["duration_s"] for s in sessions], dtype=float)
-    idx = rng.integers(0, len(D), (n_cohorts, COHORT_N))
-    with np.errstate(all="ignore"):
-        import warnings
-
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            return np.nanstd(np.log(D[idx]), axis=1, ddof=1)  # the atm scale cancels
+    return _quietly(lambda x: np.nanstd(np.log(x), axis=1, ddof=1),  # the atm scale cancels
+                    _resampled(sessions, n_cohorts, rng))
 
 
 def synthetic_loglik(y: np.ndarray, sims: np.ndarray) -> float:
