@@ -7,7 +7,12 @@ import pytest
 import torch
 from _fixtures_classifier import blob
 
-from pipeline.classify.augment import AugmentConfig, augment_crops, profile_augment
+from pipeline.classify.augment import (
+    AugmentConfig,
+    augment_crops,
+    occluder_mask,
+    profile_augment,
+)
 from pipeline.classify.models import CNNConfig, LRCNConfig, build_model
 from pipeline.classify.train import TrainConfig, WindowSet, fit
 from pipeline.errors import UserError
@@ -59,11 +64,44 @@ def test_dilation_grows_and_erosion_shrinks():
     assert sums.max() > c.sum() > sums.min()
 
 
+def test_occluders_only_add_mass_and_keep_off_the_crop_centre():
+    c = crops(6)
+    cfg = AugmentConfig(rotation_deg=0, scale=0, shift_px=0, morph_px=0, edge_dropout=0,
+                        pixel_dropout=0, probability=1.0, occluder=1.0, occluder_gap=0.2)
+    out = augment_crops(np.repeat(c, 30, 0), np.arange(180), cfg, np.random.default_rng(2))
+    src = np.repeat(c, 30, 0)
+    assert (out >= src).all()  # merged into the silhouette: nothing removed
+    assert (out != src).any(axis=(1, 2)).mean() > 0.8
+    size = c.shape[-1]
+    yy, xx = np.mgrid[0:size, 0:size] - (size - 1) / 2.0
+    centre = xx ** 2 + yy ** 2 <= (0.2 * size) ** 2
+    assert (out[:, centre] == src[:, centre]).all()
+
+
+def test_occluder_masks_are_binary_and_leave_the_gap_free():
+    rng = np.random.default_rng(0)
+    size, gap = 50, 0.25
+    yy, xx = np.mgrid[0:size, 0:size] - (size - 1) / 2.0
+    centre = xx ** 2 + yy ** 2 <= (gap * size) ** 2
+    masks = np.stack([occluder_mask(rng, size, gap) for _ in range(300)])
+    assert set(np.unique(masks)) == {0, 1} and not masks[:, centre].any()
+    cover = masks.mean((1, 2))
+    assert 0.02 < np.median(cover) < 0.3  # an edge of the crop, never most of it
+
+
+def test_occluders_come_only_with_augmented_windows():
+    c = crops(8)
+    cfg = AugmentConfig(probability=0.0, occluder=1.0)
+    assert (augment_crops(c, np.arange(8), cfg, np.random.default_rng(5)) == c).all()
+
+
 def test_bad_config_is_a_user_error():
     with pytest.raises(UserError):
         AugmentConfig.from_dict({"rotation": 10})
     with pytest.raises(UserError):
         AugmentConfig(scale=1.5)
+    with pytest.raises(UserError):
+        AugmentConfig(occluder_gap=0.6)
     assert profile_augment(None) is None
     assert profile_augment({"enabled": False}) is None
 

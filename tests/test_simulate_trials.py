@@ -12,15 +12,16 @@ from _fixtures_simulate import maps_of, participants, scene_and_clamp, teleop
 from pipeline.simulate.gripper import IdealHandState, closure_shift
 from pipeline.simulate.participant import ideal
 from pipeline.simulate.tasks import TASKS, initial_cubes
-from pipeline.simulate.trial import AttemptRunner, TrialConfig
+from pipeline.simulate.trial import AttemptRunner, TrialConfig, next_caution
 
 
-def run(p, mapping, task, seed, cfg=TrialConfig(keep_log=False), practice=120.0):
+def run(p, mapping, task, seed, cfg=TrialConfig(keep_log=False), practice=120.0,
+        caution=1.0):
     scene = scene_and_clamp()[0]
     rng = np.random.default_rng(seed)
     return AttemptRunner(TASKS[task], scene, p, mapping, IdealHandState(10),
                          closure_shift(p.person), rng, teleop(), cfg,
-                         practice_s=practice).run()
+                         practice_s=practice, caution=caution).run()
 
 
 @pytest.mark.parametrize("index", [0, 1])
@@ -100,3 +101,27 @@ def test_a_cube_on_the_platform_is_grasped_high_one_on_the_table_at_its_centre(w
     assert tcp_c1[2] - c1_z == pytest.approx(FINGERTIP_BELOW_TCP_M - s / 4, abs=0.004)
     assert tcp_c1[2] - FINGERTIP_BELOW_TCP_M > c1_z - s / 2  # fingertips above the cap
     assert tcp_c2[2] - c2_z == pytest.approx(0.0, abs=0.004)
+
+
+@pytest.mark.parametrize("task", [3, 5])
+def test_caution_after_a_collision_lifts_the_carry_by_the_extra_clearance(task):
+    """Over the hoop (task 3) and the platform (task 5) the highest TCP of a noise-free
+    attempt is obstacle top + cube + clearance: doubling the clearance adds one clearance."""
+    p = ideal(participants(1)[0])
+    m = maps_of(p)["NA-PM"]
+    cfg = TrialConfig(keep_log=True)
+    tops = [np.max(np.asarray(run(p, m, task, 0, cfg, caution=c).log["tcp"])[:, 2])
+            for c in (1.0, 2.0)]
+    assert tops[1] - tops[0] == pytest.approx(p.traits.clearance_m, abs=0.004)
+
+
+def test_only_a_pushed_platform_or_hoop_makes_the_next_attempt_cautious():
+    from types import SimpleNamespace
+
+    from pipeline.simulate.world import CUBE_OUTSIDE, NOT_ON_TARGET, PLATFORM_DISPLACED
+
+    cfg = TrialConfig(collision_caution=2.0)
+    assert next_caution(1.0, SimpleNamespace(failure=PLATFORM_DISPLACED), cfg) == 2.0
+    assert next_caution(2.0, SimpleNamespace(failure=PLATFORM_DISPLACED), cfg) == 4.0
+    for other in (None, CUBE_OUTSIDE, NOT_ON_TARGET):
+        assert next_caution(1.5, SimpleNamespace(failure=other), cfg) == 1.5

@@ -10,7 +10,13 @@ What it imitates, per factor:
 - **erosion / dilation** (up to ``morph_px``): silhouettes thinner or fatter than the
   renderer's (other sensors' edge behaviour, the 0.2 m band catching more or less forearm);
 - **edge dropouts** (fraction up to ``edge_dropout``) and **pixel dropouts** (up to
-  ``pixel_dropout``): missing readings, on real sensors concentrated at silhouette edges.
+  ``pixel_dropout``): missing readings, on real sensors concentrated at silhouette edges;
+- **occluders** (chance ``occluder``): something else inside the crop's depth band, merged
+  with the hand's silhouette: the chest behind a fist held close to the body (a half-plane
+  entering from one side) or the other hand, the forearm or an object (an ellipse centred
+  outside the crop's middle). Both keep out of a disc of radius ``occluder_gap`` x the crop
+  side around the centre (the hand joint), so the palm and the fist stay visible, as they
+  do when the tracker's joint is on the hand.
 
 The geometric and morphological parameters are drawn once per *group* (a window, or a block
 of overlapping windows that share frames) and applied to each of its frames, so a window
@@ -42,14 +48,16 @@ class AugmentConfig:
     morph_px: int = 2  # erosion (negative) or dilation (positive) radius, up to this, pixels
     edge_dropout: float = 0.3  # up to this fraction of silhouette-edge pixels missing
     pixel_dropout: float = 0.01  # up to this fraction of all hand pixels missing
+    occluder: float = 0.0  # chance that an augmented group gets an occluder merged in
+    occluder_gap: float = 0.2  # occluders keep this fraction of the crop side off the centre
     probability: float = 0.5  # chance that a group is augmented at all (else left as is)
 
     def __post_init__(self) -> None:
         bad = [f.name for f in fields(self) if getattr(self, f.name) < 0]
         if bad or self.scale >= 1 or self.probability > 1 or self.edge_dropout > 1 \
-                or self.pixel_dropout > 1:
+                or self.pixel_dropout > 1 or self.occluder > 1 or self.occluder_gap >= 0.5:
             raise UserError(f"classifier.augment: expected non-negative ranges (scale < 1, "
-                            f"probabilities <= 1); got {asdict(self)}")
+                            f"probabilities <= 1, occluder_gap < 0.5); got {asdict(self)}")
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> AugmentConfig:
@@ -70,6 +78,27 @@ def _affine(angle_deg: float, scale: float, dx: float, dy: float, size: int) -> 
     m = cv2.getRotationMatrix2D((c, c), angle_deg, scale)
     m[:, 2] += (dx, dy)
     return m
+
+
+def occluder_mask(rng: np.random.Generator, size: int, gap: float) -> np.ndarray:
+    """(size, size) uint8 {0, 1}: a half-plane (chest, table) or an ellipse (other hand,
+    forearm, object), none of it within ``gap`` x size of the crop centre."""
+    c = (size - 1) / 2.0
+    yy, xx = np.mgrid[0:size, 0:size].astype(np.float32) - c
+    theta = rng.uniform(0.0, 2.0 * np.pi)
+    nx, ny = np.cos(theta), np.sin(theta)
+    r_gap = gap * size
+    if rng.random() < 0.5:  # half-plane beyond a line at distance s from the centre
+        s = rng.uniform(max(r_gap, 0.28 * size), 0.5 * size)
+        return ((xx * nx + yy * ny) > s).astype(np.uint8)
+    a = rng.uniform(0.12, 0.3) * size  # semi-axes of the ellipse
+    b = rng.uniform(0.5, 1.0) * a
+    ex, ey = (r_gap + a + rng.uniform(0.0, 0.15 * size)) * np.array([nx, ny])
+    phi = rng.uniform(0.0, np.pi)
+    u = (xx - ex) * np.cos(phi) + (yy - ey) * np.sin(phi)
+    v = -(xx - ex) * np.sin(phi) + (yy - ey) * np.cos(phi)
+    inside = (u / a) ** 2 + (v / b) ** 2 <= 1.0
+    return (inside & (xx * xx + yy * yy > r_gap * r_gap)).astype(np.uint8)
 
 
 _DISKS = {r: cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
@@ -96,6 +125,9 @@ def augment_crops(crops: np.ndarray, groups: np.ndarray, cfg: AugmentConfig,
     morph = rng.integers(-cfg.morph_px, cfg.morph_px + 1, g) if cfg.morph_px else np.zeros(g, int)
     edge_p = rng.uniform(0.0, cfg.edge_dropout, g)
     pix_p = rng.uniform(0.0, cfg.pixel_dropout, g)
+    occ = {} if cfg.occluder == 0 else {  # no draw when off: the same stream as without
+        int(k): occluder_mask(rng, size, cfg.occluder_gap)
+        for k in np.flatnonzero(on & (rng.random(g) < cfg.occluder))}
     mats = [_affine(a, s, dx, dy, size) for a, s, (dx, dy) in zip(angle, scale, shift,
                                                                    strict=True)]
     for i in range(len(crops)):
@@ -111,6 +143,8 @@ def augment_crops(crops: np.ndarray, groups: np.ndarray, cfg: AugmentConfig,
             b = cv2.dilate(b, _DISKS[min(r, 7)])
         elif r < 0:
             b = cv2.erode(b, _DISKS[min(-r, 7)])
+        if k in occ:  # merged into the silhouette before the sensor's dropouts
+            b |= occ[k]
         if edge_p[k] > 0 or pix_p[k] > 0:
             edge = b & (1 - cv2.erode(b, _DISKS[1]))
             u = rng.random(b.shape)

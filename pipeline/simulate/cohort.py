@@ -49,7 +49,7 @@ from pipeline.simulate.maps import MAPPINGS, from_pose_map
 from pipeline.simulate.participant import SimParticipant, sample_participants
 from pipeline.simulate.scene import Scene
 from pipeline.simulate.tasks import MAX_ATTEMPTS, TASKS
-from pipeline.simulate.trial import AttemptResult, AttemptRunner
+from pipeline.simulate.trial import AttemptResult, AttemptRunner, next_caution
 
 SIMULATOR: Final[str] = "pipeline.simulate/1"
 POOL_DIR: Final[str] = "pool"  # more participants for the power analysis (simulate pool)
@@ -188,12 +188,14 @@ def run_participant(index: int, sp: SimParticipant, res: Resources,
         practice = cfg.playground_s
         session: list[AttemptResult] = []
         for number, task in TASKS.items():
+            caution = 1.0
             for attempt in range(1, MAX_ATTEMPTS + 1):
                 rng = attempt_rng(cfg, sp, MAPPINGS.index(mapping), number, attempt)
                 runner = AttemptRunner(task, scene, sp, maps[mapping], hands(rng), shift, rng,
                                        tcfg, cfg.trial, cfg.physics, practice,
-                                       plan_factor(done, cfg), attempt)
+                                       plan_factor(done, cfg), attempt, caution)
                 r = runner.run()
+                caution = next_caution(caution, r, cfg.trial)
                 practice += r.duration_s
                 session.append(r)
                 if keep == (number, mapping) and kept is None:

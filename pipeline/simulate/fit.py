@@ -212,7 +212,7 @@ def _session(args: tuple[Any, Any, dict[str, float], str, SimulateConfig, Any, s
     from pipeline.simulate.gripper import IdealHandState, closure_shift
     from pipeline.simulate.maps import MAPPINGS, from_pose_map
     from pipeline.simulate.tasks import MAX_ATTEMPTS, TASKS
-    from pipeline.simulate.trial import AttemptRunner
+    from pipeline.simulate.trial import AttemptRunner, next_caution
     from pipeline.teleop.config import load_config as teleop_config
 
     sp, pm_doc, theta, mapping, cfg, scene, profile = args
@@ -224,13 +224,14 @@ def _session(args: tuple[Any, Any, dict[str, float], str, SimulateConfig, Any, s
     trial = dataclasses.replace(cfg.trial, keep_log=False)
     practice, dur, fails = cfg.playground_s, [], []
     for done, (number, task) in enumerate(TASKS.items()):
-        d, f = math.nan, 0
+        d, f, caution = math.nan, 0, 1.0
         for attempt in range(1, MAX_ATTEMPTS + 1):
             rng = attempt_rng(cfg, sp, MAPPINGS.index(mapping), number, attempt)
             hands = IdealHandState(int(round(sp.person.closing_frames)))
             r = AttemptRunner(task, scene, spt, m, hands, closure_shift(sp.person), rng, tcfg,
                               trial, cfg.physics, practice, plan_factor(done, cfg),
-                              attempt).run()
+                              attempt, caution).run()
+            caution = next_caution(caution, r, trial)
             practice += r.duration_s
             if r.outcome == "success":
                 d = r.duration_s

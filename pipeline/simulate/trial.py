@@ -14,6 +14,13 @@ correct until the gripper is inside the tolerance, close or open the hand, check
 Atomic movements are counted as the paper defines them (§7.2): every displacement of the
 gripper (a planned movement or a corrective sub-movement) and every change of the gripper's
 commanded state (intended or not).
+
+Between attempts of one task the participant learns from a collision: after an attempt that
+ended with the platform or hoop pushed (``platform_displaced``) they keep
+``collision_caution`` times their clearance over obstacles for the rest of that task
+(:func:`next_caution`). In the paper every failed task was completed on a later try (7
+failures in 57 attempts, Table 4); without this the same participant repeated the same
+collision on all three tries.
 """
 
 from __future__ import annotations
@@ -32,7 +39,13 @@ from pipeline.simulate.physics.config import MujocoConfig
 from pipeline.simulate.physics.select import make_world
 from pipeline.simulate.scene import Scene
 from pipeline.simulate.tasks import TaskSpec, judge, on_place, place_point
-from pipeline.simulate.world import FINGERTIP_BELOW_TCP_M, STROKE_M, PhysicsConfig, World
+from pipeline.simulate.world import (
+    FINGERTIP_BELOW_TCP_M,
+    PLATFORM_DISPLACED,
+    STROKE_M,
+    PhysicsConfig,
+    World,
+)
 from pipeline.teleop.control import ControlLaw
 
 #: per-frame log columns of an attempt (see :class:`AttemptResult`)
@@ -64,10 +77,18 @@ class TrialConfig:
     see_window_s: float = 0.3  # the eye judges the gripper's mean position over this long
     min_move_m: float = 0.002  # a (sub-)movement shorter than this is not an atomic movement
     grab_tries: int = 4  # grasps tried before the participant re-plans the whole step
+    # each attempt ended by pushing the platform/hoop multiplies the participant's clearance
+    # over obstacles by this for the task's later attempts
+    collision_caution: float = 2.0
     keep_log: bool = True  # keep the per-frame log (for rerun and the Likert measures)
     # the task world: "physics" (MuJoCo, pipeline.simulate.physics) or "rules" (world.py)
     world: str = "rules"
     mujoco: MujocoConfig = field(default_factory=MujocoConfig)
+
+
+def next_caution(caution: float, result: AttemptResult, cfg: TrialConfig) -> float:
+    """The clearance multiplier of the task's next attempt after ``result``."""
+    return caution * cfg.collision_caution if result.failure == PLATFORM_DISPLACED else caution
 
 
 @dataclass
@@ -126,8 +147,9 @@ class AttemptRunner:
                  mapping: MappingInUse, hands: HandStateSource, shift: np.ndarray,
                  rng: np.random.Generator, teleop: Any, cfg: TrialConfig = TrialConfig(),
                  physics: PhysicsConfig = PhysicsConfig(), practice_s: float = 0.0,
-                 plan_factor: float = 1.0, attempt: int = 1) -> None:
+                 plan_factor: float = 1.0, attempt: int = 1, caution: float = 1.0) -> None:
         self.task, self.scene, self.p, self.m = task, scene, participant, mapping
+        self.clearance_m = participant.traits.clearance_m * caution  # see next_caution
         self.hands, self.shift, self.rng, self.cfg = hands, shift, rng, cfg
         self.practice_s, self.plan_factor, self.attempt = practice_s, plan_factor, attempt
         self.world: World = make_world(task, scene, cfg.world, physics, cfg.mujoco,
@@ -334,7 +356,7 @@ class AttemptRunner:
                 tops.append(w.cube_top(k))
         if w.mode is not None and near(sc.platform_xy, sc.platform.footprint_radius):
             tops.append(sc.platform_top_z)
-        return max(tops) + below + self.p.traits.clearance_m
+        return max(tops) + below + self.clearance_m
 
     def _path(self, target: np.ndarray) -> list[np.ndarray]:
         """Robot-space waypoints from the gripper to ``target``: up, over, down."""
@@ -394,7 +416,7 @@ class AttemptRunner:
             place, self.cfg.tol_pile)
 
     def _put(self, cube: str, place: str) -> bool:
-        target = place_point(self.scene, self.world, place, self.p.traits.clearance_m)
+        target = place_point(self.scene, self.world, place, self.clearance_m)
         if self.world.held == cube:
             # they place the cube, wherever it sits between the pads (in physics it is held
             # where the pads closed on it; the rule world carries its centre at the TCP)
