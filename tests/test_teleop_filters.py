@@ -112,6 +112,30 @@ def test_spikes_shorter_than_the_debounce_never_flip_the_gripper():
     assert not any(feed(g, ps))
 
 
+def test_smoothing_is_a_first_order_low_pass_restarted_after_a_loss():
+    w = 0.5
+    g = GripperDebouncer(GripperConfig(smoothing=w, close_above=0.99, open_below=0.0,
+                                       debounce_frames=1))
+    feed(g, [0.0] * 3 + [1.0] * 3)
+    # after k frames of 1.0 from 0.0 the filtered P is 1 - (1 - w)^k: 0.875 at k = 3
+    assert g._p == pytest.approx(1 - (1 - w) ** 3)
+    assert not g.closed
+    g.hold()  # hand lost: the filter restarts from the next reading
+    assert g.update(1.0) is True
+
+
+def test_smoothing_turns_a_two_frame_misreading_back_without_costing_a_real_change():
+    base = dict(close_above=0.7, open_below=0.3, debounce_frames=2)
+    blip = [0.0] * 10 + [0.9, 0.9] + [0.0] * 10  # filtered peak 0.675, under close_above
+    assert any(feed(GripperDebouncer(GripperConfig(**base)), blip))  # raw: the blip flips
+    assert not any(feed(GripperDebouncer(GripperConfig(**base, smoothing=0.5)), blip))
+    # a real change still arrives, one frame later than without the filter
+    step = [0.0] * 10 + [1.0] * 10
+    raw = feed(GripperDebouncer(GripperConfig(**base)), step).index(True)
+    smooth = feed(GripperDebouncer(GripperConfig(**base, smoothing=0.5)), step).index(True)
+    assert smooth - raw == 1
+
+
 def test_hysteresis_band_keeps_the_state():
     g = GripperDebouncer(GripperConfig(close_above=0.6, open_below=0.4, debounce_frames=1))
     rng = np.random.default_rng(0)
@@ -130,7 +154,9 @@ def test_hold_keeps_the_command_and_cancels_a_pending_change():
 
 
 @pytest.mark.parametrize("kw, match", [({"close_above": 0.3, "open_below": 0.5}, "open_below"),
-                                       ({"debounce_frames": 0}, "debounce_frames")])
+                                       ({"debounce_frames": 0}, "debounce_frames"),
+                                       ({"smoothing": 0.0}, "smoothing"),
+                                       ({"smoothing": 1.5}, "smoothing")])
 def test_bad_gripper_parameters(kw, match):
     with pytest.raises(UserError, match=match):
         GripperConfig(**kw)
