@@ -59,6 +59,19 @@ def test_gripper_band_moves_with_the_threshold():
     assert g.debounce_frames == 5
 
 
+@pytest.mark.parametrize("tau", [0.1, 0.195, 0.3, 0.5, 0.62, 0.9])
+def test_a_moved_band_keeps_its_width_and_stays_reachable(tau):
+    """Edges at 0 or 1 would lock the gripper (P(closed) never reaches them): the band moves
+    towards the user's threshold only as far as [0.1, 0.9] allows."""
+    g0 = GripperConfig()  # 0.3 / 0.7
+    g = gripper_for(g0, tau)
+    assert g.close_above - g.open_below == pytest.approx(g0.close_above - g0.open_below)
+    assert 0.1 - 1e-12 <= g.open_below and g.close_above <= 0.9 + 1e-12
+    assert g.open_below <= g.decision_threshold <= g.close_above
+    if 0.3 <= tau <= 0.7:  # inside the reachable range the band is centred on tau
+        assert (g.open_below + g.close_above) / 2 == pytest.approx(tau)
+
+
 def test_too_few_prompted_frames_give_no_calibration():
     p = np.full(20, 0.2)
     prompt = np.r_[np.zeros(10), np.full(10, -1)]

@@ -14,7 +14,9 @@ support without learning those poses; the measured effect is the simulated cohor
 attempts with and without it (docs/classifier.md). Fine-tuning was not compared.
 
 The gripper's hysteresis band moves with it: ``close_above = tau + (close_above - 0.5)``,
-``open_below = tau - (0.5 - open_below)`` (:func:`gripper_for`). The calibration is stored
+``open_below = tau - (0.5 - open_below)`` (:func:`gripper_for`), as far as both edges stay
+within [``BAND_EDGE``, 1 - ``BAND_EDGE``]: a band edge at 0 or 1 is a gripper that can never
+open (or close), since a classifier's P(closed) never reaches it. The calibration is stored
 beside the user's map as ``<participant>.hand.json``; teleop and the simulation read it
 (:func:`load_hand_calibration` refuses a corrupt one with a one-line :class:`UserError`).
 """
@@ -35,6 +37,7 @@ FORMAT: Final[str] = "tps-lrcn-teleop/hand-calibration"
 VERSION: Final[int] = 1
 SETTLE_S: Final[float] = 0.8  # frames this long after a prompt's onset are used
 TAU_MIN, TAU_MAX = 0.1, 0.9
+BAND_EDGE: Final[float] = 0.1  # a moved hysteresis band keeps its edges in [0.1, 0.9]
 PRIOR: Final[float] = 0.01  # penalty weight pulling the user's recalibration to the identity
 
 
@@ -120,8 +123,11 @@ def gripper_for(gripper: Any, threshold: float) -> Any:
     """The teleop gripper configuration with its hysteresis band and its decision threshold
     (``GripperConfig.decision_threshold``) moved to the user's ``threshold``."""
     shift = float(threshold) - gripper.decision_threshold
-    close = float(np.clip(gripper.close_above + shift, 0.0, 1.0))
-    open_ = float(np.clip(gripper.open_below + shift, 0.0, 1.0))
+    lo = min(BAND_EDGE - gripper.open_below, 0.0)  # how far the band may move down / up
+    hi = max(1.0 - BAND_EDGE - gripper.close_above, 0.0)
+    shift = float(np.clip(shift, lo, hi))
+    close = gripper.close_above + shift
+    open_ = gripper.open_below + shift
     return replace(gripper, close_above=close, open_below=open_,
                    decision_threshold=float(np.clip(threshold, open_, close)))
 

@@ -141,10 +141,11 @@ class GripperDebouncer:
 
     The low-pass (``smoothing`` w < 1) averages P(closed) over the last frames with weights
     w, w(1 - w), ...: a misreading of one or two frames of a single-frame classifier no
-    longer reaches the band's far side, at about (1 - w) / w frames of delay. The hysteresis band ``(open_below, close_above)`` keeps the previous reading, so a
+    longer reaches the band's far side, at about (1 - w) / w frames of delay. The
+    hysteresis band ``(open_below, close_above)`` keeps the previous reading, so a
     probability hovering near 0.5 does not flicker; the debounce then requires
-    ``debounce_frames`` consecutive readings of the new state before the command changes, which
-    delays every true change by ``debounce_frames - 1`` frames.
+    ``debounce_frames`` consecutive readings of the new state before the command changes,
+    which delays every true change by ``debounce_frames - 1`` frames.
     """
 
     def __init__(self, cfg: GripperConfig = GripperConfig()) -> None:
