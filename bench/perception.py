@@ -43,8 +43,8 @@ from pipeline.atomic import write_json
 from pipeline.classify.data import load_hands
 from pipeline.classify.deployed import deploy_section, family_augment, resolve, train_deployed
 from pipeline.classify.generalise import (
-    GeneralisationConfig,
     evaluate_model,
+    protocol_settings,
     render_sets,
     summary_row,
 )
@@ -52,7 +52,6 @@ from pipeline.classify.modelfile import load_model, read_meta
 from pipeline.classify.models import config_from_dict
 from pipeline.classify.realpalms import read_real_palms, score_real_palms
 from pipeline.profiles import profile_section
-from pipeline.teleop.config import load_config as teleop_config
 
 
 def sim_failures(sim: Path) -> dict[str, Any]:
@@ -107,10 +106,7 @@ def main() -> None:
     args = ap.parse_args()
     torch.set_num_threads(1)
     t0 = time.perf_counter()
-    cfg = GeneralisationConfig.from_dict(
-        profile_section(args.profile, "classifier").get("generalisation") or {})
-    tcfg = teleop_config(args.profile)
-    sim_seed = int(profile_section(args.profile, "simulate").get("seed", 0))
+    cfg, tcfg, sim_seed = protocol_settings(args.profile)
     sets = render_sets(cfg, sim_seed, tcfg.crop)
     palms = read_real_palms()
     out: dict[str, Any] = {"profile": args.profile, "gripper": tcfg.gripper.to_dict(),

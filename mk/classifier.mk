@@ -42,3 +42,9 @@ bench/results/perception.json: $(BENCH_PERCEPTION_SRC) $(PROFILE_FILE) $(CLF_OUT
 	$(PY) bench/perception.py --profile "$$PROFILE" --models $(CLF_MODELS) --hands $(CLF_HANDS) \
 	  --simulated $(DERIVED)/simulated --out $@
 BENCH_TARGETS += bench/results/perception.json
+
+# Per-user hand calibration: the shipped threshold against refitting the output layer, on the
+# same unseen people (docs/classifier.md).
+bench/results/hand_adapt.json: $(BENCH_HAND_ADAPT_SRC) $(PROFILE_FILE) $(CLF_OUT) | $(INSTALLED)
+	$(PY) bench/hand_adapt.py --profile "$$PROFILE" --models $(CLF_MODELS) --out $@
+BENCH_TARGETS += bench/results/hand_adapt.json

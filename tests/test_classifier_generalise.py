@@ -60,3 +60,23 @@ def test_the_debounce_removes_a_short_blip():
     cmd = gripper_command(p, cfg)
     assert not cmd[:22].any()  # a 2-frame blip is filtered
     assert cmd[24] and cmd[-1]  # a held reading is commanded after 3 frames, kept when lost
+
+
+def test_per_person_thresholds_score_each_person_as_alone():
+    from types import SimpleNamespace
+
+    from pipeline.classify.generalise import score_banks
+
+    closure, phase = _phases()
+    bank = SimpleNamespace(closure=closure, phase=phase)
+    rng = np.random.default_rng(1)
+    probs = [np.clip((closure > 0.5) * 0.5 + rng.uniform(0.1, 0.45, len(closure)), 0, 1)
+             for _ in range(2)]
+    grippers = [GripperConfig(close_above=0.75, open_below=0.35),
+                GripperConfig(close_above=0.6, open_below=0.2)]
+    together = score_banks([bank, bank], probs, ["a", "b"], grippers, [0.55, 0.4])
+    for k in range(2):
+        alone = score_banks([bank], [probs[k]], ["ab"[k]], grippers[k], [0.55, 0.4][k])
+        assert together["people"][k] == alone["people"][0]
+    # a person's threshold decides their accuracy: 0.55 reads the open frames (P < 0.55) right
+    assert together["people"][0]["accuracy"] == 100.0

@@ -9,9 +9,10 @@ closed hand. The per-user threshold ``tau`` is where a Platt recalibration of P(
 fitted to them crosses 0.5 (:func:`fit_threshold`), bounded to [``TAU_MIN``, ``TAU_MAX``].
 
 Why a threshold and not fine-tuning the last layer: the prompted frames come from three
-keyposes only, so a threshold (one degree of freedom per user and model) is what they can
-support without learning those poses; the measured effect is the simulated cohort's failed
-attempts with and without it (docs/classifier.md). Fine-tuning was not compared.
+keyposes only. ``bench/hand_adapt.py`` refits the output layer to them, side by side with
+the threshold, on 12 unseen people (docs/classifier.md). At the same penalty the refit gained
+0.2 points over the threshold. A looser refit doubled the gripper's flips while holding. The
+threshold removed half of the CNN's worst-person errors by itself.
 
 The gripper's hysteresis band moves with it: ``close_above = tau + (close_above - 0.5)``,
 ``open_below = tau - (0.5 - open_below)`` (:func:`gripper_for`), as far as both edges stay

@@ -128,10 +128,17 @@ def _runs(phase: np.ndarray) -> list[tuple[int, int, int]]:
 
 
 def score_banks(banks: list[Any], probs: list[np.ndarray], pids: list[str], gripper: Any,
-                threshold: float = 0.5) -> dict[str, Any]:
-    """Per-person accuracy, flips and reaction of P(closed) ``probs`` on rendered banks."""
+                threshold: float | list[float] = 0.5) -> dict[str, Any]:
+    """Per-person accuracy, flips and reaction of P(closed) ``probs`` on rendered banks.
+
+    gripper, threshold: one for everybody, or a list with each person's own (a per-user
+    hand calibration).
+    """
     people, all_p, all_y, reactions = [], [], [], []
-    for bank, p, pid in zip(banks, probs, pids, strict=True):
+    grippers = gripper if isinstance(gripper, list) else [gripper] * len(banks)
+    taus = threshold if isinstance(threshold, list) else [threshold] * len(banks)
+    for bank, p, pid, gripper, threshold in zip(banks, probs, pids, grippers, taus,
+                                                 strict=True):
         ok = np.isfinite(p)
         truth = bank.closure > 0.5
         acc = 100.0 * float(((p[ok] >= threshold) == truth[ok]).mean()) if ok.any() else np.nan
@@ -190,6 +197,17 @@ def render_sets(cfg: GeneralisationConfig, sim_seed: int, crop: Any) -> dict[str
 
 
 # ----------------------------------------------------------------------------- protocol
+
+def protocol_settings(profile: str) -> tuple[GeneralisationConfig, Any, int]:
+    """(protocol sizes, the teleop configuration whose crop and gripper it uses, the
+    ``simulate`` seed whose cohort gives the unseen people) of a profile."""
+    from pipeline.profiles import profile_section
+    from pipeline.teleop.config import load_config as teleop_config
+
+    cfg = GeneralisationConfig.from_dict(
+        profile_section(profile, "classifier").get("generalisation") or {})
+    return cfg, teleop_config(profile), int(profile_section(profile, "simulate").get("seed", 0))
+
 
 def evaluate_model(model: Any, sets: dict[str, Any], cfg: GeneralisationConfig,
                    gripper: Any, threshold: float = 0.5) -> dict[str, Any]:
@@ -250,7 +268,6 @@ def run_generalisation(profile: str, data: Any, models: Path, tables: Path,
     from pipeline.classify.modelfile import load_model, read_meta
     from pipeline.classify.realpalms import read_real_palms, score_real_palms
     from pipeline.profiles import profile_section
-    from pipeline.teleop.config import load_config as teleop_config
 
     sec = profile_section(profile, "classifier").get("generalisation")
     if sec is None:  # the record and table are declared outputs of the grid: say why empty
@@ -261,9 +278,7 @@ def run_generalisation(profile: str, data: Any, models: Path, tables: Path,
         with atomic_path(tables / "generalisation.csv", suffix=".csv") as tmp:
             pd.DataFrame(columns=list(CSV_COLUMNS)).to_csv(tmp, index=False)
         return None
-    cfg = GeneralisationConfig.from_dict(sec)
-    tcfg = teleop_config(profile)
-    sim_seed = int(profile_section(profile, "simulate").get("seed", 0))
+    cfg, tcfg, sim_seed = protocol_settings(profile)
     sets = render_sets(cfg, sim_seed, tcfg.crop)
     palms = read_real_palms()
     result: dict[str, Any] = {"profile": profile, "dataset_hash": data.hash,

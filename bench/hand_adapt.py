@@ -1,0 +1,165 @@
+"""Hand-calibration benchmark: which per-user adaptation of the classifier the prompts support.
+
+The calibration session's hand prompts (open and closed at three keyposes,
+``pipeline.mapping.calibsynth.hand_prompt_crops``) can adapt the deployed classifier to a
+user in two ways, compared here side by side on the same rendered frames:
+
+- ``threshold`` (what ``calibrate`` ships, :mod:`pipeline.classify.adapt`): the user's
+  decision threshold from a penalised Platt recalibration, with the gripper's band moved
+  with it (:func:`pipeline.classify.adapt.gripper_for`);
+- ``head_refit_<lambda>``: the output layer refitted to the prompted frames (logistic
+  regression on the layer's inputs, penalised by ``lambda |w - w0|^2`` towards the trained
+  weights), the "fine-tune the last layer" alternative of issue 10;
+
+and ``none`` (threshold 0.5, the default band). Each is scored on the unseen people of the
+generalisation protocol (the simulated cohort's first ``classifier.generalisation.people``,
+grab cycles in the task region, ``pipeline.classify.generalise.score_banks``): per-person
+accuracy, flips while holding and reaction after the teleop gripper. Ratios are errors of a
+method over the errors without adaptation (mean and worst person), measured in one run.
+
+Writes ``bench/results/hand_adapt.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from pipeline.atomic import write_json
+from pipeline.classify import predict_episode
+from pipeline.classify.adapt import fit_threshold, gripper_for, prompt_mask
+from pipeline.classify.generalise import protocol_settings, score_banks
+from pipeline.classify.modelfile import load_model
+from pipeline.kinect import FPS
+
+LAMBDAS = (0.01, 0.001)
+
+
+def _render(args: tuple) -> tuple[Any, Any]:
+    """(prompt crops, valid, prompt), bank of one participant (a worker's job)."""
+    from pipeline.mapping.calibsynth import hand_prompt_crops
+    from pipeline.mapping.config import load_config
+    from pipeline.simulate.gripper import render_bank
+
+    sp, profile, frames, seed, crop = args
+    return hand_prompt_crops(sp, load_config(profile), crop), render_bank(sp, frames, seed, crop)
+
+
+def head_inputs(model: Any, crops: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """P(closed) (T,) and the output layer's inputs (T, U), streamed as teleop does (the
+    window restarts after a lost crop); NaN where the crop was lost."""
+    seen: list[torch.Tensor] = []
+    hook = model.head.register_forward_hook(lambda m, i, o: seen.append(i[0].detach()))
+    p, h = np.full(len(valid), np.nan), None
+    try:
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], valid.astype(np.int8), [0]])))
+        for a, b in zip(edges[::2], edges[1::2], strict=True):
+            seen.clear()
+            p[a:b] = predict_episode(model, crops[a:b])
+            z = torch.cat(seen).numpy()
+            if h is None:
+                h = np.full((len(valid), z.shape[1]), np.nan)
+            h[a:b] = z
+    finally:
+        hook.remove()
+    return p, h if h is not None else np.full((len(valid), 1), np.nan)
+
+
+def refit_head(model: Any, h: np.ndarray, y: np.ndarray, lam: float) -> np.ndarray:
+    """Logit-difference weights (U + 1,) of the output layer refitted to inputs ``h`` (N, U)
+    and states ``y`` (N,): L-BFGS on the mean log loss + ``lam |w - w0|^2``."""
+    from scipy.optimize import minimize
+
+    w_out = model.head.weight.detach().double().numpy()
+    b_out = model.head.bias.detach().double().numpy()
+    w0 = np.r_[w_out[1] - w_out[0], b_out[1] - b_out[0]]  # 2-logit softmax = one logistic
+    x = np.c_[h, np.ones(len(h))]
+
+    def loss(w: np.ndarray) -> tuple[float, np.ndarray]:
+        s = x @ w
+        r = w - w0
+        nll = np.mean(np.logaddexp(0.0, s) - y * s)
+        grad = x.T @ (1.0 / (1.0 + np.exp(-s)) - y) / len(y)
+        return nll + lam * r @ r, grad + 2 * lam * r
+
+    return minimize(loss, w0, jac=True, method="L-BFGS-B").x
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--models", type=Path, default=Path("dataset/derived/models"))
+    ap.add_argument("--profile", default="quick")
+    ap.add_argument("--out", type=Path, default=Path("bench/results/hand_adapt.json"))
+    args = ap.parse_args()
+    torch.set_num_threads(2)
+    t0 = time.perf_counter()
+    from pipeline.simulate.participant import sample_participants
+
+    cfg, tcfg, sim_seed = protocol_settings(args.profile)
+    people = sample_participants(cfg.people, sim_seed)
+    jobs = [(sp, args.profile, cfg.frames, sim_seed, tcfg.crop) for sp in people]
+    with ProcessPoolExecutor(max_workers=2) as pool:
+        rendered = list(pool.map(_render, jobs))
+    pids = [sp.pid for sp in people]
+    banks = [b for _, b in rendered]
+    out: dict[str, Any] = {"profile": args.profile, "people": cfg.people, "lambdas": LAMBDAS}
+    for fam in ("cnn", "lrcn"):
+        path = args.models / f"{fam}.safetensors"
+        if not path.is_file():
+            continue
+        model = load_model(path)
+        model.eval()
+        probs: dict[str, list[np.ndarray]] = {"none": []}
+        probs |= {f"head_refit_{lam:g}": [] for lam in LAMBDAS}
+        taus = []
+        for ((crops, valid, prompt), bank) in rendered:
+            pp, hp = head_inputs(model, crops, valid)
+            m = prompt_mask(prompt, FPS) & np.isfinite(pp)
+            y = (np.asarray(prompt)[m] == 1).astype(float)
+            pb, hb = head_inputs(model, bank.crops, bank.valid)
+            probs["none"].append(pb)
+            tau = fit_threshold(pp[m], y)
+            taus.append(tau)
+            ok = np.isfinite(pb)
+            for lam in LAMBDAS:
+                w = refit_head(model, hp[m], y, lam)
+                q = np.full(len(pb), np.nan)
+                q[ok] = 1.0 / (1.0 + np.exp(-(hb[ok] @ w[:-1] + w[-1])))
+                probs[f"head_refit_{lam:g}"].append(q)
+        res = {"none": score_banks(banks, probs["none"], pids, tcfg.gripper)}
+        # threshold: each person at their own tau, through their own moved band
+        res["threshold"] = score_banks(banks, probs["none"], pids,
+                                       [gripper_for(tcfg.gripper, t) for t in taus], taus)
+        for lam in LAMBDAS:
+            k = f"head_refit_{lam:g}"
+            res[k] = score_banks(banks, probs[k], pids, tcfg.gripper)
+        base_err = (100 - res["none"]["acc_mean"], 100 - res["none"]["acc_min"])
+        fam_out: dict[str, Any] = {"thresholds": dict(zip(pids, taus, strict=True))}
+        for k, r in res.items():
+            fam_out[k] = {"acc_mean": r["acc_mean"], "acc_min": r["acc_min"],
+                          "worst_person": r["worst_person"],
+                          "hold_flips_per_s_max": r["hold_flips_per_s_max"],
+                          "reaction_frames_median": r["reaction_frames_median"],
+                          "error_ratio_mean": (100 - r["acc_mean"]) / base_err[0],
+                          "error_ratio_worst": (100 - r["acc_min"]) / base_err[1],
+                          "people": {x["person"]: x["accuracy"] for x in r["people"]}}
+        out[fam] = fam_out
+    out["seconds"] = round(time.perf_counter() - t0, 1)
+    write_json(args.out, out)
+    for fam in ("cnn", "lrcn"):
+        for k, r in out.get(fam, {}).items():
+            if k != "thresholds":
+                print(f"{fam} {k:18s} mean {r['acc_mean']:.2f} worst {r['acc_min']:.2f} "
+                      f"({r['worst_person']}) error ratio {r['error_ratio_mean']:.2f} / "
+                      f"{r['error_ratio_worst']:.2f}, flips {r['hold_flips_per_s_max']:.2f}/s, "
+                      f"reaction {r['reaction_frames_median']:.0f}")
+
+
+if __name__ == "__main__":
+    main()
