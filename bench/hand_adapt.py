@@ -2,20 +2,24 @@
 
 The calibration session's hand prompts (open and closed at three keyposes,
 ``pipeline.mapping.calibsynth.hand_prompt_crops``) can adapt the deployed classifier to a
-user in two ways, compared here side by side on the same rendered frames:
+user in several ways, compared here side by side on the same rendered people:
 
-- ``threshold`` (what ``calibrate`` ships, :mod:`pipeline.classify.adapt`): the user's
-  decision threshold from a penalised Platt recalibration, with the gripper's band moved
-  with it (:func:`pipeline.classify.adapt.gripper_for`);
+- ``crop_scale+threshold`` (what ``calibrate`` ships, :mod:`pipeline.classify.adapt`): the
+  user's crop scale from the closed prompts' silhouette against the training fists', then
+  the decision threshold fitted on the prompts cut with it, the gripper's band moved with it;
+- ``crop_scale``: the crop scale alone (threshold 0.5);
+- ``threshold``: the threshold alone, on the profile's crop;
 - ``head_refit_<lambda>``: the output layer refitted to the prompted frames (logistic
   regression on the layer's inputs, penalised by ``lambda |w - w0|^2`` towards the trained
   weights), the "fine-tune the last layer" alternative of issue 10;
 
-and ``none`` (threshold 0.5, the default band). Each is scored on the unseen people of the
-generalisation protocol (the simulated cohort's first ``classifier.generalisation.people``,
-grab cycles in the task region, ``pipeline.classify.generalise.score_banks``): per-person
-accuracy, flips while holding and reaction after the teleop gripper. Ratios are errors of a
-method over the errors without adaptation (mean and worst person), measured in one run.
+and ``none`` (the profile's crop, threshold 0.5, the default band). Each is scored on the
+unseen people of the generalisation protocol (the simulated cohort's first
+``classifier.generalisation.people``, grab cycles in the task region, rendered again with
+the user's crop where it is scaled; ``pipeline.classify.generalise.score_banks``):
+per-person accuracy, flips while holding and reaction after the teleop gripper. Ratios are
+errors of a method over the errors without adaptation (mean and worst person), measured in
+one run.
 
 Writes ``bench/results/hand_adapt.json``.
 """
@@ -33,7 +37,15 @@ import torch
 
 from pipeline.atomic import write_json
 from pipeline.classify import predict_episode
-from pipeline.classify.adapt import fit_threshold, gripper_for, prompt_mask
+from pipeline.classify.adapt import (
+    closed_fill,
+    crop_scale,
+    fit_threshold,
+    gripper_for,
+    model_reference_fill,
+    prompt_mask,
+    scaled_crop,
+)
 from pipeline.classify.generalise import protocol_settings, score_banks
 from pipeline.classify.modelfile import load_model
 from pipeline.kinect import FPS
@@ -91,6 +103,25 @@ def refit_head(model: Any, h: np.ndarray, y: np.ndarray, lam: float) -> np.ndarr
     return minimize(loss, w0, jac=True, method="L-BFGS-B").x
 
 
+def _prompts_fit(model: Any, rendered: tuple) -> tuple[np.ndarray, np.ndarray, float]:
+    """(head inputs (M, U), prompted states (M,), threshold) of one person's settled prompts."""
+    crops, valid, prompt = rendered
+    pp, hp = head_inputs(model, crops, valid)
+    m = prompt_mask(prompt, FPS) & np.isfinite(pp)
+    y = (np.asarray(prompt)[m] == 1).astype(float)
+    return hp[m], y, fit_threshold(pp[m], y)
+
+
+def _summary(r: dict[str, Any], base: dict[str, Any]) -> dict[str, Any]:
+    return {"acc_mean": r["acc_mean"], "acc_min": r["acc_min"],
+            "worst_person": r["worst_person"],
+            "hold_flips_per_s_max": r["hold_flips_per_s_max"],
+            "reaction_frames_median": r["reaction_frames_median"],
+            "error_ratio_mean": (100 - r["acc_mean"]) / (100 - base["acc_mean"]),
+            "error_ratio_worst": (100 - r["acc_min"]) / (100 - base["acc_min"]),
+            "people": {x["person"]: x["accuracy"] for x in r["people"]}}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--models", type=Path, default=Path("dataset/derived/models"))
@@ -103,62 +134,67 @@ def main() -> None:
 
     cfg, tcfg, sim_seed = protocol_settings(args.profile)
     people = sample_participants(cfg.people, sim_seed)
-    jobs = [(sp, args.profile, cfg.frames, sim_seed, tcfg.crop) for sp in people]
-    with ProcessPoolExecutor(max_workers=2) as pool:
-        rendered = list(pool.map(_render, jobs))
     pids = [sp.pid for sp in people]
-    banks = [b for _, b in rendered]
+    fams = [f for f in ("cnn", "lrcn") if (args.models / f"{f}.safetensors").is_file()]
+    refs = {f: model_reference_fill(args.models / f"{f}.safetensors") for f in fams}
+
+    def render(scales: list[float]) -> list[tuple[Any, Any]]:
+        jobs = [(sp, args.profile, cfg.frames, sim_seed, scaled_crop(tcfg.crop, s))
+                for sp, s in zip(people, scales, strict=True)]
+        with ProcessPoolExecutor(max_workers=2) as pool:
+            return list(pool.map(_render, jobs))
+
+    plain = render([1.0] * len(people))
+    scales = {f: [crop_scale(closed_fill(*pr, FPS), refs[f]) for pr, _ in plain] for f in fams}
+    cut: dict[tuple[float, ...], list[tuple[Any, Any]]] = {(1.0,) * len(people): plain}
+    for f in fams:  # the models share their training set, so usually one more rendering
+        cut.setdefault(tuple(scales[f]), render(scales[f]) if any(
+            s != 1.0 for s in scales[f]) else plain)
     out: dict[str, Any] = {"profile": args.profile, "people": cfg.people, "lambdas": LAMBDAS}
-    for fam in ("cnn", "lrcn"):
-        path = args.models / f"{fam}.safetensors"
-        if not path.is_file():
-            continue
-        model = load_model(path)
+    for fam in fams:
+        model = load_model(args.models / f"{fam}.safetensors")
         model.eval()
-        probs: dict[str, list[np.ndarray]] = {"none": []}
+        own = cut[tuple(scales[fam])]
+        banks, banks_s = [b for _, b in plain], [b for _, b in own]
+        probs: dict[str, list[np.ndarray]] = {"none": [], "crop_scale": []}
         probs |= {f"head_refit_{lam:g}": [] for lam in LAMBDAS}
-        taus = []
-        for ((crops, valid, prompt), bank) in rendered:
-            pp, hp = head_inputs(model, crops, valid)
-            m = prompt_mask(prompt, FPS) & np.isfinite(pp)
-            y = (np.asarray(prompt)[m] == 1).astype(float)
+        taus, taus_s = [], []
+        for (prompts, bank), (prompts_s, bank_s) in zip(plain, own, strict=True):
+            hp, y, tau = _prompts_fit(model, prompts)
+            taus.append(tau)
+            taus_s.append(_prompts_fit(model, prompts_s)[2])
             pb, hb = head_inputs(model, bank.crops, bank.valid)
             probs["none"].append(pb)
-            tau = fit_threshold(pp[m], y)
-            taus.append(tau)
+            probs["crop_scale"].append(head_inputs(model, bank_s.crops, bank_s.valid)[0])
             ok = np.isfinite(pb)
             for lam in LAMBDAS:
-                w = refit_head(model, hp[m], y, lam)
+                w = refit_head(model, hp, y, lam)
                 q = np.full(len(pb), np.nan)
                 q[ok] = 1.0 / (1.0 + np.exp(-(hb[ok] @ w[:-1] + w[-1])))
                 probs[f"head_refit_{lam:g}"].append(q)
-        res = {"none": score_banks(banks, probs["none"], pids, tcfg.gripper)}
-        # threshold: each person at their own tau, through their own moved band
-        res["threshold"] = score_banks(banks, probs["none"], pids,
-                                       [gripper_for(tcfg.gripper, t) for t in taus], taus)
+        g = tcfg.gripper
+        res = {"none": score_banks(banks, probs["none"], pids, g),
+               # each person at their own threshold, through their own moved band
+               "threshold": score_banks(banks, probs["none"], pids,
+                                        [gripper_for(g, t) for t in taus], taus),
+               "crop_scale": score_banks(banks_s, probs["crop_scale"], pids, g),
+               "crop_scale+threshold": score_banks(banks_s, probs["crop_scale"], pids,
+                                                   [gripper_for(g, t) for t in taus_s], taus_s)}
         for lam in LAMBDAS:
             k = f"head_refit_{lam:g}"
-            res[k] = score_banks(banks, probs[k], pids, tcfg.gripper)
-        base_err = (100 - res["none"]["acc_mean"], 100 - res["none"]["acc_min"])
-        fam_out: dict[str, Any] = {"thresholds": dict(zip(pids, taus, strict=True))}
-        for k, r in res.items():
-            fam_out[k] = {"acc_mean": r["acc_mean"], "acc_min": r["acc_min"],
-                          "worst_person": r["worst_person"],
-                          "hold_flips_per_s_max": r["hold_flips_per_s_max"],
-                          "reaction_frames_median": r["reaction_frames_median"],
-                          "error_ratio_mean": (100 - r["acc_mean"]) / base_err[0],
-                          "error_ratio_worst": (100 - r["acc_min"]) / base_err[1],
-                          "people": {x["person"]: x["accuracy"] for x in r["people"]}}
-        out[fam] = fam_out
+            res[k] = score_banks(banks, probs[k], pids, g)
+        out[fam] = {"reference_fill": refs[fam],
+                    "crop_scales": dict(zip(pids, scales[fam], strict=True)),
+                    "thresholds": dict(zip(pids, taus_s, strict=True)),
+                    "methods": {k: _summary(r, res["none"]) for k, r in res.items()}}
     out["seconds"] = round(time.perf_counter() - t0, 1)
     write_json(args.out, out)
-    for fam in ("cnn", "lrcn"):
-        for k, r in out.get(fam, {}).items():
-            if k != "thresholds":
-                print(f"{fam} {k:18s} mean {r['acc_mean']:.2f} worst {r['acc_min']:.2f} "
-                      f"({r['worst_person']}) error ratio {r['error_ratio_mean']:.2f} / "
-                      f"{r['error_ratio_worst']:.2f}, flips {r['hold_flips_per_s_max']:.2f}/s, "
-                      f"reaction {r['reaction_frames_median']:.0f}")
+    for fam in fams:
+        for k, r in out[fam]["methods"].items():
+            print(f"{fam} {k:21s} mean {r['acc_mean']:.2f} worst {r['acc_min']:.2f} "
+                  f"({r['worst_person']}) error ratio {r['error_ratio_mean']:.2f} / "
+                  f"{r['error_ratio_worst']:.2f}, flips {r['hold_flips_per_s_max']:.2f}/s, "
+                  f"reaction {r['reaction_frames_median']:.0f}")
 
 
 if __name__ == "__main__":

@@ -10,8 +10,13 @@ from _fixtures_teleop import episode_file, map_file, tiny_model
 
 from pipeline.__main__ import COMMANDS
 from pipeline.classify.adapt import (
+    SCALE_MAX,
+    SCALE_MIN,
     HandCalibration,
     calibrate_from_probs,
+    closed_fill,
+    crop_scale,
+    fill_reference,
     fit_threshold,
     for_model,
     gripper_for,
@@ -85,8 +90,44 @@ def files(tmp_path_factory):
             "dir": d}
 
 
-def _cal(model, tau=0.62):
-    return HandCalibration("syn01", tau, "threshold", model_info(model), 60, 60, 95.0, 97.0)
+def _cal(model, tau=0.62, scale=1.0):
+    return HandCalibration("syn01", tau, "threshold", model_info(model), 60, 60, 95.0, 97.0,
+                           crop_scale=scale)
+
+
+def _fists(radius_px, n=40, size=50):
+    """n binary crops of a disc (a fist) of ``radius_px`` at the crop centre."""
+    yy, xx = np.mgrid[:size, :size]
+    disc = ((yy - size / 2) ** 2 + (xx - size / 2) ** 2 <= radius_px ** 2).astype(np.uint8)
+    return np.repeat(disc[None], n, axis=0)
+
+
+@pytest.mark.parametrize("radius", [10.0, 12.0, 13.0])
+def test_crop_scale_is_the_ratio_of_hand_sizes(radius):
+    """The silhouette's area grows with the square of the hand's size, so the scale that
+    brings a user's fist to the training fists' size is the ratio of their radii."""
+    ref = fill_reference(_fists(11.0), np.ones(40), np.ones(40, bool))
+    prompt = np.r_[np.zeros(40), np.ones(40)]
+    crops = np.r_[np.zeros((40, 50, 50), np.uint8), _fists(radius)]
+    fill = closed_fill(crops, np.ones(80, bool), prompt, fps=30.0)
+    assert crop_scale(fill, ref) == pytest.approx(radius / 11.0, rel=0.03)
+
+
+def test_crop_scale_is_bounded_and_one_when_unknown():
+    assert crop_scale(0.9, 0.1) == SCALE_MAX and crop_scale(0.01, 0.5) == SCALE_MIN
+    assert crop_scale(None, 0.3) == 1.0 and crop_scale(0.3, None) == 1.0
+    assert fill_reference(_fists(5.0), np.zeros(40), np.ones(40, bool)) is None  # no fists
+
+
+def test_a_version_1_file_reads_with_scale_one(files, tmp_path):
+    path = save_hand_calibration(tmp_path / "syn01.hand.json", "syn01", [_cal(files["model"])])
+    d = json.loads(path.read_text())
+    d["version"] = 1
+    for c in d["calibrations"]:
+        for k in ("crop_scale", "closed_fill", "reference_fill"):
+            c.pop(k)
+    path.write_text(json.dumps(d))
+    assert load_hand_calibration(path)[0].crop_scale == 1.0
 
 
 def test_file_round_trip_and_model_match(files, tmp_path):
@@ -98,13 +139,17 @@ def test_file_round_trip_and_model_match(files, tmp_path):
 
 
 @pytest.mark.parametrize("content", ["{not json", json.dumps({"format": "x"}),
-                                     "THRESHOLD_NAN", "THRESHOLD_STR"])
+                                     "THRESHOLD_NAN", "THRESHOLD_STR", "SCALE_BIG"])
 def test_corrupt_calibration_is_refused(files, tmp_path, content):
     path = tmp_path / "syn01.hand.json"
     save_hand_calibration(path, "syn01", [_cal(files["model"])])
     if content.startswith("THRESHOLD"):
         d = json.loads(path.read_text())
         d["calibrations"][0]["threshold"] = "high" if content.endswith("STR") else float("nan")
+        path.write_text(json.dumps(d))
+    elif content == "SCALE_BIG":
+        d = json.loads(path.read_text())
+        d["calibrations"][0]["crop_scale"] = 3.0
         path.write_text(json.dumps(d))
     else:
         path.write_text(content)
@@ -121,10 +166,11 @@ def _teleop(files, out, map_path):
 def test_teleop_uses_the_calibration_and_refuses_a_corrupt_one(files, tmp_path, capsys):
     m = tmp_path / "syn01.json"
     m.write_text(files["map"].read_text())
-    save_hand_calibration(hand_path(m), "syn01", [_cal(files["model"], 0.7)])
+    save_hand_calibration(hand_path(m), "syn01", [_cal(files["model"], 0.7, 1.2)])
     assert _teleop(files, tmp_path / "a.mcap", m) == 0
     summary = json.loads((tmp_path / "a.summary.json").read_text())
-    assert "0.7000" in json.dumps(summary)
+    assert summary["inputs"]["hand_threshold"] == "0.7000"
+    assert summary["config"]["crop"]["k"] == pytest.approx(1.2 * 60.0)  # the user's crop
     capsys.readouterr()
     hand_path(m).write_text('{"format": "tps-lrcn-teleop/hand-calibration", "version": 1, '
                             '"calibrations": [{"threshold": 7}]}')

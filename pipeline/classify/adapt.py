@@ -1,4 +1,5 @@
-"""Per-user hand calibration: the classifier's decision threshold recalibrated to the user.
+"""Per-user hand calibration: the hand crop scaled to the user's hand, then the classifier's
+decision threshold recalibrated to the user.
 
 During calibration the user is prompted to hold the hand open and closed at three keyposes
 (``pipeline.mapping.calibsynth.HAND_PROMPT_KEYPOSES``; on disk a kind ``hands`` episode whose
@@ -14,6 +15,16 @@ the threshold, on 12 unseen people (docs/classifier.md). At the same penalty the
 0.2 points over the threshold. A looser refit doubled the gripper's flips while holding. The
 threshold removed half of the CNN's worst-person errors by itself.
 
+Before the threshold, the user's **crop scale**: the crop's metric side is fixed (``b = K / d``
+pixels is ``K / f`` metres, 0.16 m for the Kinect v2 at K = 60), so a long hand's fist
+fills it and its knuckles read as short fingers (paper §7.3: the crop ignores hand size).
+The settled closed-prompt crops' median foreground fraction, against the same figure of the
+classifier's training crops (stored with the model, :func:`fill_reference`), gives
+``s = sqrt(fill_user / fill_train)`` bounded to [``SCALE_MIN``, ``SCALE_MAX``]
+(:func:`crop_scale`); teleop and the simulation crop this user's hand with ``K s``, and the
+threshold is fitted on the prompts cropped that way. A fist fits the crop where an open
+long hand does not, so the closed prompts measure the size.
+
 The gripper's hysteresis band moves with it: ``close_above = tau + (close_above - 0.5)``,
 ``open_below = tau - (0.5 - open_below)`` (:func:`gripper_for`), as far as both edges stay
 within [``BAND_EDGE``, 1 - ``BAND_EDGE``]: a band edge at 0 or 1 is a gripper that can never
@@ -26,6 +37,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any, Final
@@ -35,11 +47,13 @@ import numpy as np
 from pipeline.errors import UserError
 
 FORMAT: Final[str] = "tps-lrcn-teleop/hand-calibration"
-VERSION: Final[int] = 1
+VERSION: Final[int] = 2  # 2 added the crop scale; version 1 files read with scale 1
+READS: Final[tuple[int, ...]] = (1, 2)
 SETTLE_S: Final[float] = 0.8  # frames this long after a prompt's onset are used
 TAU_MIN, TAU_MAX = 0.1, 0.9
 BAND_EDGE: Final[float] = 0.1  # a moved hysteresis band keeps its edges in [0.1, 0.9]
 PRIOR: Final[float] = 0.01  # penalty weight pulling the user's recalibration to the identity
+SCALE_MIN, SCALE_MAX = 0.8, 1.3  # crop scales measured on the simulated cohort: 0.90-1.20
 
 
 @dataclass(frozen=True)
@@ -53,8 +67,11 @@ class HandCalibration:
     n_open: int  # prompted frames used
     n_closed: int
     accuracy_default: float  # % on the prompted frames at 0.5
-    accuracy_adapted: float  # % at ``threshold``
+    accuracy_adapted: float  # % at ``threshold``, on the prompts cropped with ``crop_scale``
     source: str = ""  # the hand-prompt episode
+    crop_scale: float = 1.0  # K of this user's crop = the profile's K x crop_scale
+    closed_fill: float | None = None  # median foreground fraction of the closed prompts at K
+    reference_fill: float | None = None  # the same of the classifier's training crops
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -72,6 +89,45 @@ def prompt_mask(prompt: np.ndarray, fps: float, settle_s: float = SETTLE_S) -> n
                 out[start + settle:t] = True
             start = t
     return out
+
+
+def fill_reference(frames: np.ndarray, labels: np.ndarray, valid: np.ndarray) -> float | None:
+    """Median foreground fraction of the valid closed crops (N, 50, 50) of a training set
+    (labels (N,) 0/1, valid (N,) bool): the hand size a classifier was trained on."""
+    m = (np.asarray(labels) == 1) & np.asarray(valid, bool)
+    if not m.any():
+        return None
+    return float(np.median(np.asarray(frames)[m].reshape(int(m.sum()), -1).mean(axis=1)))
+
+
+def training_hand_fill(data: Any) -> dict[str, float | None]:
+    """``hand_fill`` of a model trained on a hand dataset (``HandsData``), for its JSON."""
+    ix = data.index
+    return {"closed": fill_reference(data.frames, ix["label"].to_numpy(),
+                                     ix["valid"].to_numpy())}
+
+
+def closed_fill(crops: np.ndarray, valid: np.ndarray, prompt: np.ndarray,
+                fps: float) -> float | None:
+    """Median foreground fraction of a user's settled closed-prompt crops (T, 50, 50)."""
+    m = prompt_mask(prompt, fps) & np.asarray(valid, bool) & (np.asarray(prompt) == 1)
+    if m.sum() < 5:
+        return None
+    return float(np.median(np.asarray(crops)[m].reshape(int(m.sum()), -1).mean(axis=1)))
+
+
+def crop_scale(user_fill: float | None, reference: float | None) -> float:
+    """The user's crop scale ``sqrt(user_fill / reference)`` in [SCALE_MIN, SCALE_MAX] (the
+    silhouette's area grows with the square of the hand's size); 1 when either is unknown."""
+    if not user_fill or not reference or not (math.isfinite(user_fill)
+                                              and math.isfinite(reference)):
+        return 1.0
+    return float(np.clip(math.sqrt(user_fill / reference), SCALE_MIN, SCALE_MAX))
+
+
+def scaled_crop(crop: Any, scale: float) -> Any:
+    """The crop configuration with ``K`` multiplied by ``scale``."""
+    return replace(crop, k=crop.k * float(scale))
 
 
 def fit_threshold(p: np.ndarray, y: np.ndarray, prior: float = PRIOR) -> float:
@@ -107,8 +163,13 @@ def fit_threshold(p: np.ndarray, y: np.ndarray, prior: float = PRIOR) -> float:
 
 
 def calibrate_from_probs(participant: str, p: np.ndarray, prompt: np.ndarray, fps: float,
-                         model_info: dict[str, Any], source: str = "") -> HandCalibration | None:
-    """Fit the user's threshold from P(closed) (T,) (NaN = lost) and prompts (T,) (-1/0/1)."""
+                         model_info: dict[str, Any], source: str = "",
+                         **scale: Any) -> HandCalibration | None:
+    """Fit the user's threshold from P(closed) (T,) (NaN = lost) and prompts (T,) (-1/0/1).
+
+    scale: ``crop_scale``, ``closed_fill``, ``reference_fill`` recorded with it (the
+    prompts were cropped with ``K crop_scale``).
+    """
     m = prompt_mask(prompt, fps) & np.isfinite(p)
     y = np.asarray(prompt)[m] == 1
     if y.sum() < 5 or (~y).sum() < 5:
@@ -117,7 +178,30 @@ def calibrate_from_probs(participant: str, p: np.ndarray, prompt: np.ndarray, fp
     tau = fit_threshold(pm, y)
     return HandCalibration(participant, tau, "threshold", model_info, int((~y).sum()),
                            int(y.sum()), 100.0 * float(((pm >= 0.5) == y).mean()),
-                           100.0 * float(((pm >= tau) == y).mean()), source)
+                           100.0 * float(((pm >= tau) == y).mean()), source, **scale)
+
+
+def calibrate_prompts(participant: str, crops_at: Callable[[float], tuple[
+        np.ndarray, np.ndarray, np.ndarray]], model: Any, info: dict[str, Any], fps: float,
+        reference: float | None, source: str = "") -> HandCalibration | None:
+    """A user's hand calibration: crop scale, then the threshold on prompts cropped with it.
+
+    crops_at(scale) -> crops (T, 50, 50), valid (T,), prompt (T,) of the hand prompts cut
+    with ``K scale`` (the recording re-cropped, or the simulated prompts re-rendered).
+    reference: :func:`fill_reference` of the model's training crops (None: scale 1).
+    """
+    from pipeline.simulate.gripper import BankCrops, classify_bank
+
+    crops, valid, prompt = crops_at(1.0)
+    fill = closed_fill(crops, valid, prompt, fps)
+    s = crop_scale(fill, reference)
+    if s != 1.0:
+        crops, valid, prompt = crops_at(s)
+    bank = BankCrops(np.zeros(len(crops)), np.zeros(len(crops)), np.asarray(crops),
+                     np.asarray(valid))
+    p = classify_bank(bank, model)
+    return calibrate_from_probs(participant, p, np.asarray(prompt), fps, info, source,
+                                crop_scale=s, closed_fill=fill, reference_fill=reference)
 
 
 def gripper_for(gripper: Any, threshold: float) -> Any:
@@ -141,6 +225,15 @@ def model_info(path: str | Path) -> dict[str, Any]:
     meta = read_meta(path)
     return {"path": str(path), "cid": config_from_dict(meta.get("config")).cid,
             "dataset_hash": meta.get("dataset_hash")}
+
+
+def model_reference_fill(path: str | Path) -> float | None:
+    """The training crops' closed fill stored with a model (``hand_fill``; None if absent)."""
+    from pipeline.classify.modelfile import read_meta
+
+    v = (read_meta(path).get("hand_fill") or {}).get("closed")
+    return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) \
+        and math.isfinite(v) and v > 0 else None
 
 
 def hand_path(map_path: str | Path) -> Path:
@@ -167,6 +260,11 @@ def _check_entry(d: Any, path: Path) -> HandCalibration:
             or not TAU_MIN <= tau <= TAU_MAX:
         raise UserError(f"hand calibration {path}: threshold {tau!r}; expected a number in "
                         f"[{TAU_MIN}, {TAU_MAX}]")
+    scale = d.get("crop_scale", 1.0)
+    if not isinstance(scale, (int, float)) or isinstance(scale, bool) \
+            or not math.isfinite(scale) or not SCALE_MIN <= scale <= SCALE_MAX:
+        raise UserError(f"hand calibration {path}: crop_scale {scale!r}; expected a number in "
+                        f"[{SCALE_MIN}, {SCALE_MAX}]")
     if not isinstance(d.get("model"), dict):
         raise UserError(f"hand calibration {path}: an entry lacks its model")
     try:
@@ -185,9 +283,9 @@ def load_hand_calibration(path: str | Path) -> list[HandCalibration]:
     if not isinstance(d, dict) or d.get("format") != FORMAT:
         raise UserError(f"hand calibration {path}: not a hand calibration file (expected "
                         f"format {FORMAT!r})")
-    if d.get("version") != VERSION:
+    if d.get("version") not in READS:
         raise UserError(f"hand calibration {path}: version {d.get('version')!r}; this code "
-                        f"reads version {VERSION}")
+                        f"reads versions {', '.join(map(str, READS))}")
     entries = d.get("calibrations")
     if not isinstance(entries, list):
         raise UserError(f"hand calibration {path}: 'calibrations' is not a list")
@@ -203,9 +301,9 @@ def for_model(calibrations: list[HandCalibration], info: dict[str, Any]
     return None
 
 
-def teleop_gripper(gripper: Any, map_path: str | Path, classifier_path: str | Path) -> tuple[
-        Any, HandCalibration | None]:
-    """The gripper configuration teleop uses with the map at ``map_path`` (hook for the CLI).
+def teleop_hand(gripper: Any, crop: Any, map_path: str | Path, classifier_path: str | Path
+                ) -> tuple[Any, Any, HandCalibration | None]:
+    """The gripper and crop configurations teleop uses with the map at ``map_path``.
 
     Without ``<participant>.hand.json`` beside the map, or without an entry for this
     classifier (one line on stderr): unchanged. A corrupt file is a :class:`UserError`.
@@ -214,13 +312,13 @@ def teleop_gripper(gripper: Any, map_path: str | Path, classifier_path: str | Pa
 
     hp = hand_path(map_path)
     if not hp.exists():
-        return gripper, None
+        return gripper, crop, None
     hc = for_model(load_hand_calibration(hp), model_info(classifier_path))
     if hc is None:
         print(f"warning: {hp} has no hand calibration for classifier {classifier_path}; "
-              "using the default threshold 0.5", file=sys.stderr)
-        return gripper, None
-    return gripper_for(gripper, hc.threshold), hc
+              "using the default threshold 0.5 and crop", file=sys.stderr)
+        return gripper, crop, None
+    return gripper_for(gripper, hc.threshold), scaled_crop(crop, hc.crop_scale), hc
 
 
 def is_hand_prompts(path: str | Path) -> bool:
@@ -232,24 +330,27 @@ def is_hand_prompts(path: str | Path) -> bool:
 
 
 def calibrate_hand_episode(path: str | Path, model: Any, info: dict[str, Any],
-                           crop_cfg: Any) -> HandCalibration | None:
-    """Crop a hand-prompt recording, classify it as teleop does, fit the user's threshold."""
+                           crop_cfg: Any, reference: float | None = None
+                           ) -> HandCalibration | None:
+    """Crop a hand-prompt recording as teleop does, measure the user's crop scale, re-crop
+    with it and fit the user's threshold (:func:`calibrate_prompts`)."""
     from pipeline.episode import UNKNOWN, open_episode
     from pipeline.hands import crop_hand
-    from pipeline.simulate.gripper import BankCrops, classify_bank
 
     reader = open_episode(path, kind="hands")
-    crops, valid, prompt = [], [], []
-    for fr in reader.frames():
-        c = crop_hand(fr.depth_mm, fr.joints, reader.intrinsics, crop_cfg)
-        crops.append(c.image)
-        valid.append(c.valid)
-        prompt.append(fr.label if fr.label != UNKNOWN else -1)
-    bank = BankCrops(np.zeros(len(crops)), np.zeros(len(crops)), np.array(crops),
-                     np.array(valid))
-    p = classify_bank(bank, model)
-    return calibrate_from_probs(reader.meta.participant, p, np.array(prompt), reader.meta.fps,
-                                info, str(path))
+
+    def crops_at(scale: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        cfg = scaled_crop(crop_cfg, scale)
+        crops, valid, prompt = [], [], []
+        for fr in open_episode(path, kind="hands").frames():  # re-read: depth is not kept
+            c = crop_hand(fr.depth_mm, fr.joints, reader.intrinsics, cfg)
+            crops.append(c.image)
+            valid.append(c.valid)
+            prompt.append(fr.label if fr.label != UNKNOWN else -1)
+        return np.array(crops), np.array(valid), np.array(prompt)
+
+    return calibrate_prompts(reader.meta.participant, crops_at, model, info, reader.meta.fps,
+                             reference, str(path))
 
 
 DEFAULT_MODELS: Final[tuple[str, ...]] = ("dataset/derived/models/lrcn.safetensors",
@@ -283,10 +384,13 @@ def hand_calibration_step(hand_paths: list[Path], maps_dir: Path, pids: list[str
         print("calibrate: no classifier model (make grid): hand calibration skipped")
         return
     crop = teleop_config(profile).crop
-    models = [(load_model(m), model_info(m)) for m in paths]
+    models = [(load_model(m), model_info(m), model_reference_fill(m)) for m in paths]
+    for m, (_, _, ref) in zip(paths, models, strict=True):
+        if ref is None:
+            print(f"calibrate: {m} records no training hand size (hand_fill): crop scale 1")
     for pid in todo:
-        cals = [c for m, info in models
-                if (c := calibrate_hand_episode(by_pid[pid], m, info, crop)) is not None]
+        cals = [c for m, info, ref in models
+                if (c := calibrate_hand_episode(by_pid[pid], m, info, crop, ref)) is not None]
         if cals:
             save_hand_calibration(maps_dir / f"{pid}.hand.json", pid, cals)
     print(f"calibrate: hand calibration of {len(todo)} participant(s) for "

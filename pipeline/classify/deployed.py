@@ -25,6 +25,7 @@ from typing import Any, Final
 import numpy as np
 import torch
 
+from pipeline.classify.adapt import training_hand_fill
 from pipeline.classify.augment import AugmentConfig, augment_crops, profile_augment
 from pipeline.classify.data import HandsData, cell_sets
 from pipeline.classify.modelfile import save_model
@@ -141,7 +142,7 @@ def deploy_models(profile: str, data: HandsData, models: Path,
         rec["source"] = source
         save_model(model, models / f, {"deploy": rec, "dataset_hash": data.hash,
                                        "code_hash": code, "profile": profile,
-                                       "crop": data.crop})
+                                       "crop": data.crop, "hand_fill": training_hand_fill(data)})
         out[f] = rec
     return out
 

@@ -17,6 +17,7 @@ from typing import Any
 import pandas as pd
 
 from pipeline.atomic import write_json
+from pipeline.classify.adapt import training_hand_fill
 from pipeline.classify.baseline import baseline_scores
 from pipeline.classify.data import HandsData
 from pipeline.classify.findings import findings
@@ -139,7 +140,8 @@ def run_study(prof: ClassifierProfile, families: tuple[str, ...], data: HandsDat
             save_model(model, models / fam, {"cell": {k: v for k, v in rec.items()
                                                       if not k.startswith("_")},
                                              "dataset_hash": data.hash, "code_hash": code,
-                                             "profile": prof.name, "crop": data.crop})
+                                             "profile": prof.name, "crop": data.crop,
+                                             "hand_fill": training_hand_fill(data)})
         summary_models[fam] = {"path": str(models / f"{fam}.safetensors"),
                                "status": rec["status"], "error": rec.get("error")}
     seq_df = None

@@ -211,10 +211,10 @@ def _trial(args: argparse.Namespace) -> int:
     rng = attempt_rng(cfg, sp, MAPPINGS.index(mapping_arg), task.number, args.attempt)
     hand_cal = None
     if cfg.hand_source == "classifier":
-        bank = record_bank(sp, _model(str(res.classifier), tcfg), cfg.bank_frames, cfg.seed,
-                           tcfg.crop)
-        if cfg.hand_calibration:  # the participant's own threshold, as in the cohort
+        model = _model(str(res.classifier), tcfg)  # checked against the profile's crop
+        if cfg.hand_calibration:  # the participant's own crop and threshold, as in the cohort
             tcfg, hand_cal = _hand_calibration(sp, res, tcfg)
+        bank = record_bank(sp, model, cfg.bank_frames, cfg.seed, tcfg.crop)
         hands: Any = ReplayHandState(bank, rng)
     else:
         hands = IdealHandState(int(round(sp.person.closing_frames)))

@@ -119,21 +119,31 @@ def calibrate(sp: SimParticipant, profile: str) -> tuple[Any, list[dict[str, Any
 
 def _hand_calibration(sp: SimParticipant, res: Resources, tcfg: Any) -> tuple[Any, Any]:
     """The participant's hand calibration (open/closed prompts at three keyposes, classified
-    by the trial's classifier): the teleop configuration with the fitted threshold, record."""
-    from pipeline.classify.adapt import calibrate_from_probs, gripper_for, model_info
+    by the trial's classifier): the teleop configuration with the user's crop scale and
+    threshold (:func:`pipeline.classify.adapt.calibrate_prompts`), and its record."""
+    from pipeline.classify.adapt import (
+        calibrate_prompts,
+        gripper_for,
+        model_info,
+        model_reference_fill,
+        scaled_crop,
+    )
     from pipeline.kinect import FPS
     from pipeline.mapping.calibsynth import hand_prompt_crops
     from pipeline.mapping.config import load_config
-    from pipeline.simulate.gripper import BankCrops, classify_bank
 
-    crops, valid, prompt = hand_prompt_crops(sp, load_config(res.mapping_profile), tcfg.crop)
-    p = classify_bank(BankCrops(np.zeros(len(crops)), np.zeros(len(crops)), crops, valid),
-                      _model(str(res.classifier), tcfg))
-    hc = calibrate_from_probs(sp.pid, p, prompt, FPS, model_info(str(res.classifier)))
+    mcfg = load_config(res.mapping_profile)
+
+    def crops_at(scale: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return hand_prompt_crops(sp, mcfg, scaled_crop(tcfg.crop, scale))
+
+    path = str(res.classifier)
+    hc = calibrate_prompts(sp.pid, crops_at, _model(path, tcfg), model_info(path), FPS,
+                           model_reference_fill(path))
     if hc is None:
         return tcfg, None
-    return dataclasses.replace(tcfg, gripper=gripper_for(tcfg.gripper, hc.threshold)), \
-        hc.to_dict()
+    return dataclasses.replace(tcfg, gripper=gripper_for(tcfg.gripper, hc.threshold),
+                               crop=scaled_crop(tcfg.crop, hc.crop_scale)), hc.to_dict()
 
 
 def plan_factor(tasks_done: int, cfg: SimulateConfig) -> float:
@@ -167,10 +177,11 @@ def run_participant(index: int, sp: SimParticipant, res: Resources,
     if cfg.hand_source == "classifier":
         if res.classifier is None:
             raise UserError("simulate: hand_source 'classifier' needs a classifier model")
-        bank = record_bank(sp, _model(str(res.classifier), tcfg), cfg.bank_frames, cfg.seed,
-                           tcfg.crop)
+        model = _model(str(res.classifier), tcfg)  # checked against the profile's crop
         tcfg, hand_cal = _hand_calibration(sp, res, tcfg) if cfg.hand_calibration \
             else (tcfg, None)
+        # the bank is the hand as this user's (calibrated) crop cuts it
+        bank = record_bank(sp, model, cfg.bank_frames, cfg.seed, tcfg.crop)
         bank_stats = bank.stats(0.5 if hand_cal is None else hand_cal["threshold"])
         bank_stats["hand_calibration"] = hand_cal
 

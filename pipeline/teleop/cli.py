@@ -141,10 +141,10 @@ def run(args: argparse.Namespace) -> int:
               file=sys.stderr)
     from dataclasses import replace
 
-    from pipeline.classify.adapt import teleop_gripper
+    from pipeline.classify.adapt import teleop_hand
 
-    gripper, hand_cal = teleop_gripper(cfg.gripper, args.map, args.classifier)  # user's hand
-    cfg = replace(cfg, gripper=gripper)
+    gripper, crop, hand_cal = teleop_hand(cfg.gripper, cfg.crop, args.map, args.classifier)
+    cfg = replace(cfg, gripper=gripper, crop=crop)  # the user's hand calibration
     loop = TeleopLoop(classifier, loaded.mapping, loaded.workspace, source.intrinsics, cfg,
                       hand=loaded.hand)
     inputs = {"source": source.name, "participant": source.participant or "",
@@ -153,7 +153,8 @@ def run(args: argparse.Namespace) -> int:
               "classifier_window": str(classifier.n), "forced": str(bool(args.force)),
               "qa_accepted": str(loaded.qa_accepted), "realtime": str(bool(args.realtime)),
               "profile": args.profile,
-              "hand_threshold": "" if hand_cal is None else f"{hand_cal.threshold:.4f}"}
+              "hand_threshold": "" if hand_cal is None else f"{hand_cal.threshold:.4f}",
+              "hand_crop_scale": "" if hand_cal is None else f"{hand_cal.crop_scale:.4f}"}
     sinks: list[Any] = []
     viz = None
     if args.rrd or args.spawn:
