@@ -196,4 +196,6 @@ def test_realtime_replay_is_paced_by_the_stamps_and_waiting_is_not_decode(thresh
     span = (short.stamps_ns[-1] - short.stamps_ns[0]) / 1e9 / speed  # 0.16 s
     assert result.n_frames == n and span <= wall < span + 1.0
     decode = np.frombuffer(result.latency.ns["decode"], dtype=np.int64) / 1e9
-    assert decode.sum() < 0.5 * span  # the sleeping is reported as waiting, not decoding
+    # the sleeping is reported as waiting, not decoding: a frame's decode is well under the
+    # paced interval (median: the first frame also opens the file, a loaded machine spikes)
+    assert np.median(decode) < 0.5 * span / (n - 1)
