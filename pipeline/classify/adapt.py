@@ -91,13 +91,18 @@ def prompt_mask(prompt: np.ndarray, fps: float, settle_s: float = SETTLE_S) -> n
     return out
 
 
+def _median_fill(crops: np.ndarray, mask: np.ndarray, least: int = 1) -> float | None:
+    """Median foreground fraction of the binary crops (N, 50, 50) where ``mask`` (N,) holds
+    (None with fewer than ``least`` of them)."""
+    if mask.sum() < least:
+        return None
+    return float(np.median(np.asarray(crops)[mask].reshape(int(mask.sum()), -1).mean(axis=1)))
+
+
 def fill_reference(frames: np.ndarray, labels: np.ndarray, valid: np.ndarray) -> float | None:
     """Median foreground fraction of the valid closed crops (N, 50, 50) of a training set
     (labels (N,) 0/1, valid (N,) bool): the hand size a classifier was trained on."""
-    m = (np.asarray(labels) == 1) & np.asarray(valid, bool)
-    if not m.any():
-        return None
-    return float(np.median(np.asarray(frames)[m].reshape(int(m.sum()), -1).mean(axis=1)))
+    return _median_fill(frames, (np.asarray(labels) == 1) & np.asarray(valid, bool))
 
 
 def training_hand_fill(data: Any) -> dict[str, float | None]:
@@ -111,9 +116,7 @@ def closed_fill(crops: np.ndarray, valid: np.ndarray, prompt: np.ndarray,
                 fps: float) -> float | None:
     """Median foreground fraction of a user's settled closed-prompt crops (T, 50, 50)."""
     m = prompt_mask(prompt, fps) & np.asarray(valid, bool) & (np.asarray(prompt) == 1)
-    if m.sum() < 5:
-        return None
-    return float(np.median(np.asarray(crops)[m].reshape(int(m.sum()), -1).mean(axis=1)))
+    return _median_fill(crops, m, least=5)
 
 
 def crop_scale(user_fill: float | None, reference: float | None) -> float:

@@ -272,13 +272,13 @@ def generate_hand_prompts(person: Any, cfg: MappingConfig) -> Episode:
     return ep
 
 
-def hand_prompt_crops(participant: Any, cfg: MappingConfig, crop_cfg: Any = None
-                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Crops (T, 50, 50), valid (T,), prompt (T,) of a simulated participant's hand prompts,
-    rendered only in a window around the hand (as the simulation's hand bank)."""
-    from pipeline.hands import CropConfig
+def hand_prompt_windows(participant: Any, cfg: MappingConfig) -> tuple[list[Any], np.ndarray]:
+    """A simulated participant's hand prompts, rendered only in a window around the hand (as
+    the simulation's hand bank): per frame (depth mm, joints, window intrinsics), and the
+    prompt (T,). The windows can be cut with any crop (:func:`crop_windows`), as a recording
+    can be re-cropped."""
     from pipeline.kinect import FPS
-    from pipeline.simulate.gripper import render_crop, room_planes
+    from pipeline.simulate.gripper import render_window, room_planes
     from pipeline.synth.render import SensorModel
 
     person = participant.person
@@ -287,16 +287,32 @@ def hand_prompt_crops(participant: Any, cfg: MappingConfig, crop_cfg: Any = None
     hand, closure, prompt = hand_prompt_plan(person, X, cfg.mirror, rng, FPS)
     poses = _hand_prompt_poses(person, rng, hand, closure)
     planes = room_planes(person, rng)
-    ccfg = crop_cfg if crop_cfg is not None else CropConfig()
-    T = len(poses)
-    crops = np.zeros((T, ccfg.size, ccfg.size), dtype=np.uint8)
-    valid = np.zeros(T, dtype=bool)
-    jit = _ou(rng, (T, 3), person.jitter_m, 3.0)
+    jit = _ou(rng, (len(poses), 3), person.jitter_m, 3.0)
     sensor = SensorModel()
-    for t, pose in enumerate(poses):
-        crop = render_crop(person, pose, jit[t], planes, rng, sensor, ccfg)
+    windows = [render_window(person, pose, jit[t], planes, rng, sensor)
+               for t, pose in enumerate(poses)]
+    return windows, prompt
+
+
+def crop_windows(windows: list[Any], crop_cfg: Any = None) -> tuple[np.ndarray, np.ndarray]:
+    """Crops (T, 50, 50) and valid (T,) of rendered windows (:func:`hand_prompt_windows`)."""
+    from pipeline.hands import CropConfig, crop_hand
+
+    ccfg = crop_cfg if crop_cfg is not None else CropConfig()
+    crops = np.zeros((len(windows), ccfg.size, ccfg.size), dtype=np.uint8)
+    valid = np.zeros(len(windows), dtype=bool)
+    for t, (depth_mm, joints, intr) in enumerate(windows):
+        crop = crop_hand(depth_mm, joints, intr, ccfg)
         crops[t], valid[t] = crop.image, crop.valid
-    return crops, valid, prompt
+    return crops, valid
+
+
+def hand_prompt_crops(participant: Any, cfg: MappingConfig, crop_cfg: Any = None
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Crops (T, 50, 50), valid (T,), prompt (T,) of a simulated participant's hand prompts
+    (:func:`hand_prompt_windows` cut with ``crop_cfg``)."""
+    windows, prompt = hand_prompt_windows(participant, cfg)
+    return (*crop_windows(windows, crop_cfg), prompt)
 
 
 def _write_hand(person: Any, cfg: MappingConfig, out: Path) -> dict[str, Any]:

@@ -129,13 +129,13 @@ def _hand_calibration(sp: SimParticipant, res: Resources, tcfg: Any) -> tuple[An
         scaled_crop,
     )
     from pipeline.kinect import FPS
-    from pipeline.mapping.calibsynth import hand_prompt_crops
+    from pipeline.mapping.calibsynth import crop_windows, hand_prompt_windows
     from pipeline.mapping.config import load_config
 
-    mcfg = load_config(res.mapping_profile)
+    windows, prompt = hand_prompt_windows(sp, load_config(res.mapping_profile))
 
     def crops_at(scale: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        return hand_prompt_crops(sp, mcfg, scaled_crop(tcfg.crop, scale))
+        return (*crop_windows(windows, scaled_crop(tcfg.crop, scale)), prompt)
 
     path = str(res.classifier)
     hc = calibrate_prompts(sp.pid, crops_at, _model(path, tcfg), model_info(path), FPS,

@@ -270,13 +270,12 @@ def room_planes(person: object, rng: np.random.Generator) -> list[tuple[np.ndarr
     return planes
 
 
-def render_crop(person: object, pose: object, jitter: np.ndarray,
-                planes: list[tuple[np.ndarray, float]], rng: np.random.Generator,
-                sensor: object, cfg: object) -> object:
-    """One frame: the body in ``pose``, rendered in a window around the hand (joint moved by
-    ``jitter`` (3,) m, as the tracker's), the sensor's noise, the hand crop
-    (:class:`pipeline.hands.Crop`)."""
-    from pipeline.hands import crop_hand
+def render_window(person: object, pose: object, jitter: np.ndarray,
+                  planes: list[tuple[np.ndarray, float]], rng: np.random.Generator,
+                  sensor: object) -> tuple[np.ndarray, np.ndarray, Intrinsics]:
+    """One frame: the body in ``pose``, rendered in a window around the hand with the
+    sensor's noise -> depth (mm) of the window, joints (joint moved by ``jitter`` (3,) m, as
+    the tracker's) and the window's intrinsics, ready for ``pipeline.hands.crop_hand``."""
     from pipeline.synth.body import pose_body
     from pipeline.synth.render import render_background, sensor_depth_mm, splat_capsules
 
@@ -289,7 +288,17 @@ def render_crop(person: object, pose: object, jitter: np.ndarray,
     depth, cos = render_background(intr, planes, [])
     part = np.full(depth.shape, -1, dtype=np.int8)
     splat_capsules(depth, cos, part, geom, intr)
-    return crop_hand(sensor_depth_mm(depth, cos, rng, sensor), joints, intr, cfg)
+    return sensor_depth_mm(depth, cos, rng, sensor), joints, intr
+
+
+def render_crop(person: object, pose: object, jitter: np.ndarray,
+                planes: list[tuple[np.ndarray, float]], rng: np.random.Generator,
+                sensor: object, cfg: object) -> object:
+    """One frame rendered (:func:`render_window`) and cut: the hand crop
+    (:class:`pipeline.hands.Crop`)."""
+    from pipeline.hands import crop_hand
+
+    return crop_hand(*render_window(person, pose, jitter, planes, rng, sensor), cfg)
 
 
 @dataclass
