@@ -14,6 +14,12 @@ from pathlib import Path
 
 from pipeline.errors import UserError
 
+#: chunk compression of generated episodes. lz4 rather than MCAP's default zstd: on a
+#: 697-frame synthetic episode (512 x 424 depth) zstd wrote in 3.8-4.1 s and read back in
+#: 2.1-2.3 s, lz4 in 1.4-1.8 s and 1.3-1.4 s, for 226 MB against 149 MB (uncompressed:
+#: 304 MB). The bytes a reader decodes are the same either way.
+GENERATED_COMPRESSION = "lz4"
+
 
 def previous_files(out: Path, manifest: str, list_key: str | tuple[str, ...]) -> set[str]:
     """Names of the ``*.mcap`` files in ``out``, after checking its manifest lists them all

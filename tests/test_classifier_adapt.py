@@ -220,3 +220,35 @@ def test_calibrate_writes_the_hand_calibration_or_says_it_skipped(files, tmp_pat
     assert run_commands("python -m pipeline", "", cmd, argv) == 0
     cals = load_hand_calibration(tmp_path / "maps" / "syn01.hand.json")
     assert cals[0].model == model_info(files["model"]) and cals[0].n_open >= 5
+
+
+def test_prompt_cropper_cuts_each_frame_as_teleop_and_reads_once(tmp_path, monkeypatch):
+    """crops_at(s) is crop_hand with K s on every frame of the recording, the prompt labels
+    beside them; a second scale and a repeated one decode nothing again."""
+    from pipeline.classify.adapt import hand_prompt_cropper, scaled_crop
+    from pipeline.episode import UNKNOWN, EpisodeReader, open_episode
+    from pipeline.hands import crop_hand
+    from pipeline.teleop.config import TeleopConfig
+
+    path = _hand_prompt_file(tmp_path)
+    crop = TeleopConfig().crop
+    reads = []
+    original = EpisodeReader.frames
+
+    def counted(self):
+        reads.append(self.path)
+        yield from original(self)
+
+    monkeypatch.setattr(EpisodeReader, "frames", counted)
+    reader, crops_at = hand_prompt_cropper(path, crop)
+    cuts = {s: crops_at(s) for s in (1.0, 1.2)}
+    assert crops_at(1.0) is cuts[1.0] and len(reads) == 1
+    monkeypatch.undo()
+    frames = list(open_episode(path, kind="hands").frames())
+    for s, (crops, valid, prompt) in cuts.items():
+        want = [crop_hand(f.depth_mm, f.joints, reader.intrinsics, scaled_crop(crop, s))
+                for f in frames]
+        assert np.array_equal(crops, np.array([c.image for c in want]))
+        assert np.array_equal(valid, np.array([c.valid for c in want]))
+        assert np.array_equal(prompt, [f.label if f.label != UNKNOWN else -1 for f in frames])
+    assert not np.array_equal(cuts[1.0][0], cuts[1.2][0])

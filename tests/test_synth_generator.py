@@ -97,3 +97,27 @@ def test_synth_cli_is_deterministic_for_a_seed(tmp_path):
     a, b, c = run(tmp_path / "a", 5), run(tmp_path / "b", 5), run(tmp_path / "c", 6)
     assert a == b and len(a) == 2
     assert set(a).isdisjoint(c)
+
+
+def test_synth_cli_writes_the_generated_compression_and_the_same_frames(tmp_path):
+    """Generated episodes carry GENERATED_COMPRESSION chunks; the frames read back are the
+    generator's, whatever the compression."""
+    import subprocess
+    import sys
+
+    from mcap.reader import make_reader
+
+    from pipeline.episode import read_episode, write_episode
+    from pipeline.generated import GENERATED_COMPRESSION
+
+    cmd = [sys.executable, "-m", "pipeline", "synth", "--out", str(tmp_path), "--seed", "3",
+           "--people", "1", "--frames", "8", "--jobs", "1"]
+    subprocess.run(cmd, check=True, capture_output=True)
+    path = sorted(tmp_path.glob("*.mcap"))[0]
+    with open(path, "rb") as fh:
+        chunks = make_reader(fh).get_summary().chunk_indexes
+    assert chunks and {c.compression for c in chunks} == {GENERATED_COMPRESSION}
+    ep = read_episode(path)
+    other = read_episode(write_episode(tmp_path / "zstd" / path.name, ep, compression="zstd"))
+    assert np.array_equal(ep.depth_mm, other.depth_mm)
+    assert np.array_equal(ep.labels, other.labels)

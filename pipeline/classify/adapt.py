@@ -332,26 +332,46 @@ def is_hand_prompts(path: str | Path) -> bool:
     return meta.kind == "hands" and meta.extra.get("prompts") == "hand"
 
 
-def calibrate_hand_episode(path: str | Path, model: Any, info: dict[str, Any],
-                           crop_cfg: Any, reference: float | None = None
-                           ) -> HandCalibration | None:
-    """Crop a hand-prompt recording as teleop does, measure the user's crop scale, re-crop
-    with it and fit the user's threshold (:func:`calibrate_prompts`)."""
+PromptCrops = Callable[[float], tuple[np.ndarray, np.ndarray, np.ndarray]]
+
+
+def hand_prompt_cropper(path: str | Path, crop_cfg: Any) -> tuple[Any, PromptCrops]:
+    """Read a hand-prompt recording once -> (its reader, ``crops_at``).
+
+    crops_at(scale) -> crops (T, 50, 50), valid (T,), prompt (T,) cut as teleop cuts them
+    with ``K scale``, memoised per scale: the classifiers of one ``calibrate`` share the
+    cuts, and the recording is decoded once (its depth, about 0.4 MB a frame, is kept while
+    the cropper lives) instead of once per scale and model.
+    """
     from pipeline.episode import UNKNOWN, open_episode
     from pipeline.hands import crop_hand
 
     reader = open_episode(path, kind="hands")
+    frames = [(fr.depth_mm, fr.joints, fr.label if fr.label != UNKNOWN else -1)
+              for fr in reader.frames()]
+    prompt = np.array([label for _, _, label in frames])
+    cuts: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
     def crops_at(scale: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        cfg = scaled_crop(crop_cfg, scale)
-        crops, valid, prompt = [], [], []
-        for fr in open_episode(path, kind="hands").frames():  # re-read: depth is not kept
-            c = crop_hand(fr.depth_mm, fr.joints, reader.intrinsics, cfg)
-            crops.append(c.image)
-            valid.append(c.valid)
-            prompt.append(fr.label if fr.label != UNKNOWN else -1)
-        return np.array(crops), np.array(valid), np.array(prompt)
+        if scale not in cuts:
+            cfg = scaled_crop(crop_cfg, scale)
+            cut = [crop_hand(depth, joints, reader.intrinsics, cfg)
+                   for depth, joints, _ in frames]
+            cuts[scale] = (np.array([c.image for c in cut]), np.array([c.valid for c in cut]),
+                           prompt)
+        return cuts[scale]
 
+    return reader, crops_at
+
+
+def calibrate_hand_episode(path: str | Path, model: Any, info: dict[str, Any],
+                           crop_cfg: Any, reference: float | None = None,
+                           cropper: tuple[Any, PromptCrops] | None = None
+                           ) -> HandCalibration | None:
+    """Crop a hand-prompt recording as teleop does, measure the user's crop scale, re-crop
+    with it and fit the user's threshold (:func:`calibrate_prompts`). cropper: the
+    recording's :func:`hand_prompt_cropper`, to share between models (None: read here)."""
+    reader, crops_at = cropper or hand_prompt_cropper(path, crop_cfg)
     return calibrate_prompts(reader.meta.participant, crops_at, model, info, reader.meta.fps,
                              reference, str(path))
 
@@ -392,8 +412,10 @@ def hand_calibration_step(hand_paths: list[Path], maps_dir: Path, pids: list[str
         if ref is None:
             print(f"calibrate: {m} records no training hand size (hand_fill): crop scale 1")
     for pid in todo:
+        cropper = hand_prompt_cropper(by_pid[pid], crop)  # one read for every model
         cals = [c for m, info, ref in models
-                if (c := calibrate_hand_episode(by_pid[pid], m, info, crop, ref)) is not None]
+                if (c := calibrate_hand_episode(by_pid[pid], m, info, crop, ref, cropper))
+                is not None]
         if cals:
             save_hand_calibration(maps_dir / f"{pid}.hand.json", pid, cals)
     print(f"calibrate: hand calibration of {len(todo)} participant(s) for "

@@ -33,6 +33,7 @@ import numpy as np
 from pipeline.atomic import write_json
 from pipeline.episode import Episode, EpisodeMeta, write_episode
 from pipeline.errors import UserError
+from pipeline.generated import GENERATED_COMPRESSION
 from pipeline.kinect import JOINT, N_JOINTS
 from pipeline.mapping.arm import mirror_h
 from pipeline.mapping.config import CalibSynthConfig, MappingConfig, load_config
@@ -317,7 +318,7 @@ def hand_prompt_crops(participant: Any, cfg: MappingConfig, crop_cfg: Any = None
 
 def _write_hand(person: Any, cfg: MappingConfig, out: Path) -> dict[str, Any]:
     ep = generate_hand_prompts(person, cfg)
-    path = write_episode(out / f"{ep.meta.key}.mcap", ep)
+    path = write_episode(out / f"{ep.meta.key}.mcap", ep, compression=GENERATED_COMPRESSION)
     return {"file": path.name, "participant": person.pid, "episode": HAND_EPISODE,
             "kind": "hands", "frames": len(ep),
             "sha256": hashlib.sha256(path.read_bytes()).hexdigest()}
@@ -326,7 +327,7 @@ def _write_hand(person: Any, cfg: MappingConfig, out: Path) -> dict[str, Any]:
 def _write_one(person: Any, attempt: dict[str, Any], cfg: MappingConfig,
                out: Path) -> dict[str, Any]:
     ep, X = generate_session(person, attempt, cfg)
-    path = write_episode(out / f"{ep.meta.key}.mcap", ep)
+    path = write_episode(out / f"{ep.meta.key}.mcap", ep, compression=GENERATED_COMPRESSION)
     return {"file": path.name, "participant": person.pid, "episode": ep.meta.episode,
             **attempt, "frames": len(ep), "intended_keyposes": X.round(5).tolist(),
             "sha256": hashlib.sha256(path.read_bytes()).hexdigest()}

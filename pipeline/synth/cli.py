@@ -15,7 +15,7 @@ import numpy as np
 from pipeline.atomic import write_json
 from pipeline.episode import write_episode
 from pipeline.errors import UserError
-from pipeline.generated import previous_files, remove_stale
+from pipeline.generated import GENERATED_COMPRESSION, previous_files, remove_stale
 from pipeline.profiles import profile_section
 from pipeline.synth.episodes import GENERATOR, SynthConfig, generate_episode
 from pipeline.synth.people import Person, sample_people
@@ -35,7 +35,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def _one(person: Person, index: int, cfg: SynthConfig, out: Path) -> dict:
     ep, closure = generate_episode(person, index, cfg)
-    path = write_episode(out / f"{ep.meta.key}.mcap", ep)
+    path = write_episode(out / f"{ep.meta.key}.mcap", ep, compression=GENERATED_COMPRESSION)
     digest = hashlib.sha256(path.read_bytes()).hexdigest()
     return {"file": path.name, "participant": ep.meta.participant, "episode": ep.meta.episode,
             "frames": len(ep), "closed_fraction": float(np.mean(ep.labels)), "sha256": digest,
