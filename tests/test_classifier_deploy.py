@@ -55,6 +55,8 @@ def test_deployed_models_are_trained_on_every_window_with_augmentation(run):
     listed = json.loads((run["deployed"] / "tables" / "deployed_models.json").read_text())
     assert set(listed["models"]) == {"cnn", "lrcn"}
     load_model(run["deployed"] / "models" / "lrcn.safetensors")
+    # the thread counts that give the same weights on every run (TRAIN_THREADS)
+    assert (rec["threads"], lrcn["deploy"]["threads"]) == (2, 1)
 
 
 def test_paper_exact_keeps_the_tables(run):

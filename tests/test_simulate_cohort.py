@@ -149,3 +149,32 @@ def run_analysis(*args: str):
 
     return subprocess.run([sys.executable, "-m", "analysis", *args], cwd=ROOT,
                           capture_output=True, text=True, timeout=120)
+
+
+def test_a_known_calibration_is_used_only_for_its_person_and_changes_nothing(tmp_path,
+                                                                              monkeypatch):
+    """The ideal pool takes the cohort's written maps: the participant's record is the one
+    a fresh calibration gives; another person under the same id is calibrated again."""
+    import dataclasses
+
+    scene = scene_and_clamp()[0]
+    cfg = SimulateConfig(n_participants=1, hand_source="ideal", jobs=1)
+    res = Resources(scene, cfg, "quick", None)
+    records, excluded = draw_cohort(1, res, 1)
+    write_cohort(tmp_path, records, excluded, cfg, "quick", None, scene)
+    known = cohort_mod.read_fitted_calibrations(tmp_path)
+    def as_json(d):
+        return json.dumps(d, sort_keys=True, default=str)
+
+    assert set(known) == {"sim01"}
+    assert json.loads(as_json(records[0]["map"])) == known["sim01"]["map"]
+
+    def no_fit(sp, profile):
+        raise AssertionError("calibrated again")
+
+    monkeypatch.setattr(cohort_mod, "calibrate", no_fit)
+    again, _ = draw_cohort(1, dataclasses.replace(res, calibrations=known), 1)
+    assert as_json(again[0]) == as_json(records[0])
+    other = {"sim01": {**known["sim01"], "seed": known["sim01"]["seed"] + 1}}
+    with pytest.raises(AssertionError, match="calibrated again"):
+        draw_cohort(1, dataclasses.replace(res, calibrations=other), 1)

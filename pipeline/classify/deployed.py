@@ -6,10 +6,10 @@ gripper obeys, so they are trained afterwards with the profile's ``classifier.de
 section: a configuration per family (``"selected"`` = the grid's best by the paper's
 protocol, ``"paper"`` = the paper's best of Tables 1-2, or an explicit configuration), a
 number of epochs over **all** valid labelled windows, and the training augmentation of
-:mod:`pipeline.classify.augment`. The two families train one after the other, each with
-all of the step's torch threads (2 in ``make all``): the paper's CNN costs about four times
-the LRCN, so side by side in two one-thread processes the second core idled for most of
-the step.
+:mod:`pipeline.classify.augment`. The two families train one after the other: the paper's
+CNN with two torch threads (it costs about four times the LRCN, so side by side in two
+one-thread processes the second core idled for most of the step), the LRCN with one, the
+only count that gave it the same weights on every run (:data:`TRAIN_THREADS`).
 
 ``python -m pipeline grid --paper-exact`` skips this step, so the saved models are the grid's
 final models trained exactly as the paper's method (no augmentation).
@@ -34,6 +34,14 @@ from pipeline.classify.records import code_hash
 from pipeline.classify.train import TrainConfig, fit, metrics, predict_proba
 from pipeline.errors import UserError
 from pipeline.profiles import profile_section
+
+#: torch threads of each family's deployed training. Two threads train the paper's CNN to
+#: the same weights whatever else loads the machine; for the LRCN they do not (the first
+#: epoch's loss moved in the 7th-10th digit between two `make all` runs of one commit, and
+#: between runs beside two busy processes, with or without oneDNN, MKL_DYNAMIC=FALSE or
+#: MKL_CBWR=AUTO,STRICT), and its unseen-people and simulated figures moved with it. One
+#: thread gave the same loss loaded and unloaded, for about 1.3x the time of an epoch.
+TRAIN_THREADS: Final[dict[str, int]] = {"cnn": 2, "lrcn": 1}
 
 #: the paper's best configurations (Table 1 row 1, Table 2 row 1)
 PAPER_BEST: Final[dict[str, dict[str, Any]]] = {
@@ -107,7 +115,8 @@ def train_deployed(cfg: ModelConfig, train: TrainConfig, aug: AugmentConfig | No
     hist = fit(model, tr, train, seed=seed, augment=hook)
     rec: dict[str, Any] = {"config": cfg.to_dict(), "cid": cfg.cid, "weights": weight_count(cfg),
                            "train": asdict(train), "augment": aug.to_dict() if aug else None,
-                           "protocol": protocol, "fold": fold, "n_train_windows": len(tr),
+                           "protocol": protocol, "fold": fold, "threads": threads,
+                           "n_train_windows": len(tr),
                            "train_loss": hist["train_loss"],
                            "seconds": round(time.perf_counter() - t0, 2)}
     if len(te):
@@ -116,10 +125,10 @@ def train_deployed(cfg: ModelConfig, train: TrainConfig, aug: AugmentConfig | No
 
 
 def deploy_models(profile: str, data: HandsData, models: Path,
-                  selected: dict[str, ModelConfig | None], seed: int,
-                  threads: int = 2) -> dict[str, Any]:
+                  selected: dict[str, ModelConfig | None], seed: int) -> dict[str, Any]:
     """Train and save the deployed model of every family in ``classifier.deploy``, one
-    family after the other with ``threads`` torch threads.
+    family after the other, each with its :data:`TRAIN_THREADS` torch threads (the same
+    weights on every run).
 
     Returns {family: record} (also stored in each model's JSON under ``"deploy"``).
     """
@@ -133,7 +142,8 @@ def deploy_models(profile: str, data: HandsData, models: Path,
         tasks.append(((cfg, train, family_augment(profile, f), data, seed), source))
     before = torch.get_num_threads()
     try:
-        results = [train_deployed(*args, threads=threads) for args, _ in tasks]
+        results = [train_deployed(*args, threads=TRAIN_THREADS[f])
+                   for f, (args, _) in zip(fams, tasks, strict=True)]
     finally:
         torch.set_num_threads(before)
     out = {}

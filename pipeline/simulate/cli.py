@@ -128,7 +128,9 @@ def _pool(args: argparse.Namespace) -> int:
         IDEAL_POOL_DIR,
         POOL_DIR,
         draw_cohort,
+        fitted_calibrations,
         natural_index,
+        read_fitted_calibrations,
         write_pool,
     )
     from pipeline.simulate.config import read_cohort_record
@@ -151,7 +153,12 @@ def _pool(args: argparse.Namespace) -> int:
     if cfg.compare_ideal and cfg.hand_source != "ideal":
         # the same people with a perfect hand-state reader: the mappings' effect alone
         icfg = dataclasses.replace(cfg, hand_source="ideal")
-        irecs, iexcl = draw_cohort(cfg.power_pool, _resources(args, icfg), cfg.jobs)
+        # their calibrations are the cohort's and this pool's (same people, same profile)
+        known = read_fitted_calibrations(args.cohort) if cohort.get("profile") == args.profile \
+            else {}
+        ires = dataclasses.replace(_resources(args, icfg),
+                                   calibrations={**known, **fitted_calibrations(records)})
+        irecs, iexcl = draw_cohort(cfg.power_pool, ires, cfg.jobs)
         write_pool(args.cohort / IDEAL_POOL_DIR, irecs, iexcl, icfg, args.profile,
                    "the pool's people again with a perfect hand-state reader (no classifier "
                    "errors)")

@@ -66,6 +66,9 @@ class Resources:
     cfg: SimulateConfig
     mapping_profile: str  # profile whose mapping and teleop sections are used
     classifier: str | None  # model path, None with hand_source "ideal"
+    # pid -> an accepted calibration fitted before under the same profile
+    # (:func:`fitted_calibrations`), used instead of fitting it again
+    calibrations: dict[str, dict[str, Any]] | None = None
 
 
 def _workspace(profile: str) -> tuple[Any, Any]:
@@ -115,6 +118,39 @@ def calibrate(sp: SimParticipant, profile: str) -> tuple[Any, list[dict[str, Any
         raise UserError(f"participant {sp.pid}: no accepted calibration after {len(plan)} "
                         "attempts; expected the QA to accept one")
     return pm, verdicts
+
+
+def fitted_calibrations(records: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """pid -> the accepted calibration of each record that has its map (the participant's
+    seed, map document and verdicts), for :class:`Resources` ``calibrations``."""
+    return {r["id"]: {"seed": int(r["person"]["seed"]), "map": r["map"],
+                      "calibration": r["calibration"]} for r in records if "map" in r}
+
+
+def read_fitted_calibrations(folder: Path) -> dict[str, dict[str, Any]]:
+    """:func:`fitted_calibrations` of a written cohort (``records/`` and ``maps/``)."""
+    import json
+
+    out = []
+    for path in sorted((folder / "records").glob("*.json")):
+        maps = folder / "maps" / path.name
+        if maps.is_file():
+            rec = json.loads(path.read_text(encoding="utf-8"))
+            out.append({**rec, "map": json.loads(maps.read_text(encoding="utf-8"))})
+    return fitted_calibrations(out)
+
+
+def participant_calibration(sp: SimParticipant, res: Resources) -> tuple[Any, list[
+        dict[str, Any]]]:
+    """The participant's map and verdicts: the one in ``res.calibrations`` when it is this
+    person's (the calibration is deterministic for the person and the profile: fitting it
+    again gives the same map), else :func:`calibrate`."""
+    from pipeline.mapping.mapfile import map_from_dict
+
+    known = (res.calibrations or {}).get(sp.pid)
+    if known is not None and known["seed"] == int(sp.person.seed):
+        return map_from_dict(known["map"], sp.pid), known["calibration"]
+    return calibrate(sp, res.mapping_profile)
 
 
 def _hand_calibration(sp: SimParticipant, res: Resources, tcfg: Any) -> tuple[Any, Any]:
@@ -169,7 +205,7 @@ def run_participant(index: int, sp: SimParticipant, res: Resources,
     from pipeline.teleop.config import load_config as teleop_config
 
     cfg, scene = res.cfg, res.scene
-    pm, verdicts = calibrate(sp, res.mapping_profile)
+    pm, verdicts = participant_calibration(sp, res)
     ws, clamp = _workspace(res.mapping_profile)
     tcfg = teleop_config(res.mapping_profile)
     maps = {name: from_pose_map(pm, name, sp, ws, clamp) for name in MAPPINGS}
