@@ -156,8 +156,16 @@ def run(args: argparse.Namespace) -> int:
         print(f"{p}: " + ", ".join(parts))
     if set(families) == set(prof.grids):
         from pipeline.classify.deployed import deploy_cli_step, generalisation_cli_step
-        if not args.paper_exact:
-            deploy_cli_step(args.profile, data, args.models, args.tables, summary, prof.seed)
-        generalisation_cli_step(args.profile, data, args.models, args.tables)
+        from pipeline.classify.generalise import rendering_in_background
+
+        if args.paper_exact:
+            generalisation_cli_step(args.profile, data, args.models, args.tables)
+        else:
+            # the unseen people render while the deployed models train: the LRCN trains on
+            # one thread, so the second core would idle (the same banks as rendered after)
+            with rendering_in_background(args.profile) as sets:
+                deploy_cli_step(args.profile, data, args.models, args.tables, summary,
+                                prof.seed)
+                generalisation_cli_step(args.profile, data, args.models, args.tables, sets())
     print(f"tables in {args.tables}, models in {args.models}")
     return 0

@@ -136,6 +136,9 @@ def deploy_models(profile: str, data: HandsData, models: Path,
     if not section:
         return {}
     fams = [f for f in ("cnn", "lrcn") if f in section]
+    # the one-thread family first: the grid command renders the generalisation sets on the
+    # other core meanwhile (generalise.rendering_in_background)
+    fams.sort(key=lambda f: TRAIN_THREADS[f])
     tasks = []
     for f in fams:
         cfg, train, source = resolve(section, f, selected.get(f))
@@ -148,7 +151,7 @@ def deploy_models(profile: str, data: HandsData, models: Path,
         torch.set_num_threads(before)
     out = {}
     code = code_hash()
-    for f, (_, source), (model, rec) in zip(fams, tasks, results, strict=True):
+    for f, (_, source), (model, rec) in sorted(zip(fams, tasks, results, strict=True)):
         rec["source"] = source
         save_model(model, models / f, {"deploy": rec, "dataset_hash": data.hash,
                                        "code_hash": code, "profile": profile,
@@ -175,11 +178,13 @@ def deploy_cli_step(profile: str, data: HandsData, models: Path, tables: Path,
                   f"{'on' if r['augment'] else 'off'}, {r['seconds']:.0f} s")
 
 
-def generalisation_cli_step(profile: str, data: HandsData, models: Path, tables: Path) -> None:
-    """After the models: the generalisation protocol (profile ``classifier.generalisation``)."""
+def generalisation_cli_step(profile: str, data: HandsData, models: Path, tables: Path,
+                            sets: dict[str, Any] | None = None) -> None:
+    """After the models: the generalisation protocol (profile ``classifier.generalisation``)
+    on its rendered ``sets`` (None: rendered here)."""
     from pipeline.classify.generalise import run_generalisation
 
-    res = run_generalisation(profile, data, models, tables, tables.parent / "figures")
+    res = run_generalisation(profile, data, models, tables, tables.parent / "figures", sets)
     if res is None:
         return
     for f, ev in res["models"].items():

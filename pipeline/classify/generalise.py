@@ -24,7 +24,9 @@ crops). Outputs: ``<tables>/generalisation.json`` and ``.csv`` (one row per mode
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any, Final
@@ -170,8 +172,9 @@ def _render(args: tuple) -> Any:
     return render_bank(sp, frames, seed, crop, SENSORS[sensor])
 
 
-def render_sets(cfg: GeneralisationConfig, sim_seed: int, crop: Any) -> dict[str, Any]:
-    """{sensor: (participant ids, banks)} of the unseen people (train sensor) and the others."""
+def _render_tasks(cfg: GeneralisationConfig, sim_seed: int, crop: Any
+                  ) -> tuple[list[tuple], list[tuple[str, str]]]:
+    """The banks to render (:func:`_render` arguments) and their (sensor, participant)."""
     from pipeline.simulate.participant import sample_participants
 
     people = sample_participants(max(cfg.people, cfg.sensor_people), sim_seed)
@@ -183,17 +186,49 @@ def render_sets(cfg: GeneralisationConfig, sim_seed: int, crop: Any) -> dict[str
         for sp in people[:cfg.sensor_people]:
             tasks.append((sp, cfg.sensor_frames, sim_seed + 1, crop, s))
             keys.append((s, sp.pid))
-    if cfg.jobs > 1:
-        with ProcessPoolExecutor(max_workers=cfg.jobs) as pool:
-            banks = list(pool.map(_render, tasks))
-    else:
-        banks = [_render(t) for t in tasks]
+    return tasks, keys
+
+
+def _collect(keys: list[tuple[str, str]], banks: list[Any]) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for (s, pid), b in zip(keys, banks, strict=True):
         out.setdefault(s, ([], []))
         out[s][0].append(pid)
         out[s][1].append(b)
     return out
+
+
+def render_sets(cfg: GeneralisationConfig, sim_seed: int, crop: Any) -> dict[str, Any]:
+    """{sensor: (participant ids, banks)} of the unseen people (train sensor) and the others."""
+    tasks, keys = _render_tasks(cfg, sim_seed, crop)
+    if cfg.jobs > 1:
+        with ProcessPoolExecutor(max_workers=cfg.jobs) as pool:
+            banks = list(pool.map(_render, tasks))
+    else:
+        banks = [_render(t) for t in tasks]
+    return _collect(keys, banks)
+
+
+@contextmanager
+def rendering_in_background(profile: str) -> Iterator[Callable[[], dict[str, Any] | None]]:
+    """Render the protocol's sets (:func:`render_sets`) in one background process while
+    the caller works; yields ``sets()``, which waits for them (None: the profile has no
+    ``classifier.generalisation``). For the grid command: the deployed LRCN trains on one
+    torch thread, so the second core renders meanwhile. The banks are the same as
+    :func:`render_sets` gives (each is seeded by its participant, not by its process)."""
+    from pipeline.profiles import profile_section
+
+    if profile_section(profile, "classifier").get("generalisation") is None:
+        yield lambda: None
+        return
+    cfg, tcfg, sim_seed = protocol_settings(profile)
+    tasks, keys = _render_tasks(cfg, sim_seed, tcfg.crop)
+    pool = ProcessPoolExecutor(max_workers=1)
+    try:
+        futures = [pool.submit(_render, t) for t in tasks]
+        yield lambda: _collect(keys, [f.result() for f in futures])
+    finally:  # after an error in the caller, the banks not yet started are not rendered
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 # ----------------------------------------------------------------------------- protocol
@@ -262,8 +297,12 @@ def summary_row(name: str, ev: dict[str, Any], real: dict[str, Any] | None) -> d
 
 
 def run_generalisation(profile: str, data: Any, models: Path, tables: Path,
-                       figures: Path | None = None) -> dict[str, Any] | None:
-    """Evaluate the saved models of ``models`` and write ``generalisation.{json,csv}``."""
+                       figures: Path | None = None, sets: dict[str, Any] | None = None
+                       ) -> dict[str, Any] | None:
+    """Evaluate the saved models of ``models`` and write ``generalisation.{json,csv}``.
+
+    sets: the rendered sets (:func:`render_sets` of the profile's protocol), when already
+    rendered; None renders them here."""
     from pipeline.atomic import atomic_path, write_json
     from pipeline.classify.modelfile import load_model, read_meta
     from pipeline.classify.realpalms import read_real_palms, score_real_palms
@@ -279,7 +318,8 @@ def run_generalisation(profile: str, data: Any, models: Path, tables: Path,
             pd.DataFrame(columns=list(CSV_COLUMNS)).to_csv(tmp, index=False)
         return None
     cfg, tcfg, sim_seed = protocol_settings(profile)
-    sets = render_sets(cfg, sim_seed, tcfg.crop)
+    if sets is None:
+        sets = render_sets(cfg, sim_seed, tcfg.crop)
     palms = read_real_palms()
     result: dict[str, Any] = {"profile": profile, "dataset_hash": data.hash,
                               "config": asdict(cfg), "simulate_seed": sim_seed,
