@@ -17,7 +17,10 @@ section ``classifier.generalisation``):
 - ``real_open_palms_open_fraction``: real SR305 open palms read as open (of the 18 frames
   that show a hand);
 - ``deployed_cv_accuracy``: the deployed recipe (configuration, epochs, augmentation of
-  ``classifier.deploy``) trained and tested on the paper's 2 episode folds (%, mean);
+  ``classifier.deploy``) trained and tested on the paper's 2 episode folds (%, mean), and
+  ``deployed_cv_errors``: both folds' test frames and errors by their distance to the
+  nearest change of label in the episode (0, 1, 2, 3 or more frames), with the closed
+  hands read as open among the far ones;
 
 and from the simulated cohort (``dataset/derived/simulated``):
 ``sim_failed_attempt_fraction`` (attempts that did not succeed, over all attempts), with
@@ -40,7 +43,7 @@ import numpy as np
 import torch
 
 from pipeline.atomic import write_json
-from pipeline.classify.data import load_hands
+from pipeline.classify.data import cell_sets, fold_ends, load_hands
 from pipeline.classify.deployed import deploy_section, family_augment, resolve, train_deployed
 from pipeline.classify.generalise import (
     evaluate_model,
@@ -51,7 +54,9 @@ from pipeline.classify.generalise import (
 from pipeline.classify.modelfile import load_model, read_meta
 from pipeline.classify.models import config_from_dict
 from pipeline.classify.realpalms import read_real_palms, score_real_palms
+from pipeline.classify.train import predict_proba
 from pipeline.profiles import profile_section
+from pipeline.windows import label_change_distance
 
 
 def sim_failures(sim: Path) -> dict[str, Any]:
@@ -67,14 +72,28 @@ def sim_failures(sim: Path) -> dict[str, Any]:
                                                                        False))}
 
 
-def _cv_job(args: tuple) -> float:
+#: distance bins (frames to the nearest label change) of the CV errors: 0, 1, 2, 3 or more
+DISTANCE_BINS = ("0", "1", "2", "3+")
+
+
+def _cv_job(args: tuple) -> dict[str, Any]:
+    """Train one fold of a deployed recipe -> its accuracy, and its test frames and errors
+    by distance to the nearest label change (``DISTANCE_BINS``)."""
     cfg, train, aug, data, seed, fold = args
-    _, rec = train_deployed(cfg, train, aug, data, seed, protocol="episode", fold=fold)
-    return rec["metrics"]["accuracy"]
+    model, rec = train_deployed(cfg, train, aug, data, seed, protocol="episode", fold=fold)
+    _, ends = fold_ends(data, "episode", fold, cfg.n, 15)
+    _, test = cell_sets(data, "episode", fold, cfg.n, 15)
+    wrong = (predict_proba(model, test) > 0.5) != test.labels.astype(bool)
+    dist = np.minimum(label_change_distance(data.index)[ends], 3)
+    return {"accuracy": rec["metrics"]["accuracy"],
+            "frames": [int((dist == k).sum()) for k in range(4)],
+            "errors": [int((wrong & (dist == k)).sum()) for k in range(4)],
+            "far_closed_read_open": int((wrong & (dist == 3) & (test.labels == 1)).sum())}
 
 
-def deployed_cv(profile: str, models: Path, hands: Path) -> dict[str, float]:
-    """Cross-validated accuracy (paper's episode folds) of each deployed model's recipe."""
+def deployed_cv(profile: str, models: Path, hands: Path) -> dict[str, dict[str, Any]]:
+    """Cross-validated accuracy (paper's episode folds, mean) of each deployed model's
+    recipe, with both folds' test frames and errors by distance to a label change."""
     section = deploy_section(profile) or {}
     data = load_hands(hands)
     seed = int(profile_section(profile, "classifier").get("seed", 0))
@@ -90,9 +109,17 @@ def deployed_cv(profile: str, models: Path, hands: Path) -> dict[str, float]:
             tasks.append((cfg, train, aug, data, seed, fold))
             fams.append(fam)
     with ProcessPoolExecutor(max_workers=2) as pool:
-        accs = list(pool.map(_cv_job, tasks))
-    return {f: float(np.mean([a for g, a in zip(fams, accs, strict=True) if g == f]))
-            for f in set(fams)}
+        jobs = list(pool.map(_cv_job, tasks))
+    out: dict[str, dict[str, Any]] = {}
+    for f in set(fams):
+        mine = [j for g, j in zip(fams, jobs, strict=True) if g == f]
+        out[f] = {"accuracy": float(np.mean([j["accuracy"] for j in mine])),
+                  "by_label_distance": {
+                      "bins": list(DISTANCE_BINS),
+                      "frames": np.sum([j["frames"] for j in mine], 0).tolist(),
+                      "errors": np.sum([j["errors"] for j in mine], 0).tolist(),
+                      "far_closed_read_open": sum(j["far_closed_read_open"] for j in mine)}}
+    return out
 
 
 def main() -> None:
@@ -126,7 +153,8 @@ def main() -> None:
         row["cid"] = model.config.cid
         row["deployed"] = "deploy" in read_meta(path)
         if fam in cv:
-            row["deployed_cv_accuracy"] = cv[fam]
+            row["deployed_cv_accuracy"] = cv[fam]["accuracy"]
+            row["deployed_cv_errors"] = cv[fam]["by_label_distance"]
         out[fam] = row
     if (args.simulated / "records").is_dir():
         out.update(sim_failures(args.simulated))

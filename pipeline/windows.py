@@ -123,3 +123,24 @@ def rows_of(index: pd.DataFrame, keys: set, ends: np.ndarray) -> np.ndarray:
     ep_key = list(zip(index["participant"].to_numpy()[ends], index["episode"].to_numpy()[ends],
                       strict=True))
     return ends[np.array([k in keys for k in ep_key], dtype=bool)]
+
+
+def label_change_distance(index: pd.DataFrame) -> np.ndarray:
+    """(N,) frames from each row to the nearest change of label in its episode, by frame
+    number: 0 for the last frame before a change and the first after it, 1 one frame
+    further, ...; ``len(index)`` where the episode's label never changes."""
+    out = np.full(len(index), len(index), dtype=np.int64)
+    keys = index["participant"].astype(str) + "\0" + index["episode"].astype(str)
+    for rows in index.groupby(keys, sort=False).indices.values():
+        rows = rows[np.argsort(index["frame"].to_numpy()[rows], kind="stable")]
+        y = index["label"].to_numpy()[rows]
+        change = np.flatnonzero(y[1:] != y[:-1]) + 1  # first position of each new label
+        if not len(change):
+            continue
+        i = np.arange(len(rows))
+        after = np.searchsorted(change, i, side="right")  # changes at or before i: < after
+        before_d = np.where(after > 0, i - change[np.maximum(after - 1, 0)], len(index))
+        next_d = np.where(after < len(change),
+                          change[np.minimum(after, len(change) - 1)] - 1 - i, len(index))
+        out[rows] = np.minimum(before_d, next_d)
+    return out

@@ -79,3 +79,18 @@ def test_unknown_protocol_and_too_small_dataset():
         folds(idx, "window")
     with pytest.raises(UserError, match="cannot make 2 folds"):
         folds(idx, "person")
+
+
+def test_label_change_distance_counts_frames_to_the_nearest_change_in_the_episode():
+    import pandas as pd
+
+    from pipeline.windows import label_change_distance
+
+    y = [0, 0, 0, 1, 1, 1, 1, 1, 0]
+    idx = pd.DataFrame({"participant": ["a"] * 9 + ["b"] * 3, "episode": ["e1"] * 12,
+                        "frame": list(range(9)) + [0, 1, 2], "label": y + [1, 1, 1]})
+    # shuffled rows: the distance follows the frame order within each episode
+    perm = np.random.default_rng(0).permutation(len(idx))
+    d = label_change_distance(idx.iloc[perm].reset_index(drop=True))
+    want = np.array([2, 1, 0, 0, 1, 2, 1, 0, 0, 12, 12, 12])
+    assert np.array_equal(d, want[perm])
