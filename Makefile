@@ -23,8 +23,9 @@ INSTALLED := $(VENV)/.installed-stamp
 include mk/vars.mk
 
 # Measured on 2 cores (quick profile, clean tree): JOBS=2 took 13:21 against 12:38 for one
-# stage at a time, since the heavy stages already use both cores and sharing them slowed
-# them more than overlapping the light ones gained; more cores are what JOBS is for. With
+# stage at a time, since the heavy stages already use both cores. Later, on a machine whose
+# speed varied by hour, it took 12:54 against 13:00 and 13:54 (the grid's cells took 2:54,
+# 2:36 and 3:17): too close to call on 2 cores; more cores are what JOBS is for. With
 # JOBS > 1 each stage's output is printed when it ends.
 ## Stages that `make all` runs at once (default 1; more on machines with more cores)
 JOBS ?= 1
