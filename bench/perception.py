@@ -43,7 +43,7 @@ import numpy as np
 import torch
 
 from pipeline.atomic import write_json
-from pipeline.classify.data import cell_sets, fold_ends, load_hands
+from pipeline.classify.data import cell_sets, load_hands
 from pipeline.classify.deployed import deploy_section, family_augment, resolve, train_deployed
 from pipeline.classify.generalise import (
     evaluate_model,
@@ -81,10 +81,10 @@ def _cv_job(args: tuple) -> dict[str, Any]:
     by distance to the nearest label change (``DISTANCE_BINS``)."""
     cfg, train, aug, data, seed, fold = args
     model, rec = train_deployed(cfg, train, aug, data, seed, protocol="episode", fold=fold)
-    _, ends = fold_ends(data, "episode", fold, cfg.n, 15)
     _, test = cell_sets(data, "episode", fold, cfg.n, 15)
     wrong = (predict_proba(model, test) > 0.5) != test.labels.astype(bool)
-    dist = np.minimum(label_change_distance(data.index)[ends], 3)
+    # a window's last row is its labelled frame
+    dist = np.minimum(label_change_distance(data.index)[test.rows[:, -1]], 3)
     return {"accuracy": rec["metrics"]["accuracy"],
             "frames": [int((dist == k).sum()) for k in range(4)],
             "errors": [int((wrong & (dist == k)).sum()) for k in range(4)],

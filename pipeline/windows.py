@@ -130,8 +130,7 @@ def label_change_distance(index: pd.DataFrame) -> np.ndarray:
     number: 0 for the last frame before a change and the first after it, 1 one frame
     further, ...; ``len(index)`` where the episode's label never changes."""
     out = np.full(len(index), len(index), dtype=np.int64)
-    keys = index["participant"].astype(str) + "\0" + index["episode"].astype(str)
-    for rows in index.groupby(keys, sort=False).indices.values():
+    for rows in index.groupby(["participant", "episode"], sort=False).indices.values():
         rows = rows[np.argsort(index["frame"].to_numpy()[rows], kind="stable")]
         y = index["label"].to_numpy()[rows]
         change = np.flatnonzero(y[1:] != y[:-1]) + 1  # first position of each new label
