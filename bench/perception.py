@@ -16,6 +16,11 @@ section ``classifier.generalisation``):
 - ``ece``: expected calibration error of P(closed) on the unseen people (10 bins);
 - ``real_open_palms_open_fraction``: real SR305 open palms read as open (of the 18 frames
   that show a hand);
+- ``held_out_people``: the same unseen-people test on a second, independent draw of as many
+  people (``--held-out-seed``): the deployed recipes were chosen on the protocol's people, so
+  this draw is the one that never took part in a choice (``acc_mean``, ``acc_min``,
+  ``worst_person`` with its hand length); and ``hand_length_accuracy_r``, the Pearson
+  correlation of a person's hand length with its accuracy over both draws;
 - ``deployed_cv_accuracy``: the deployed recipe (configuration, epochs, augmentation of
   ``classifier.deploy``) trained and tested on the paper's 2 episode folds (%, mean), and
   ``deployed_cv_errors``: both folds' test frames and errors by their distance to the
@@ -36,6 +41,7 @@ import argparse
 import json
 import time
 from concurrent.futures import ProcessPoolExecutor
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -74,6 +80,33 @@ def sim_failures(sim: Path) -> dict[str, Any]:
 
 #: distance bins (frames to the nearest label change) of the CV errors: 0, 1, 2, 3 or more
 DISTANCE_BINS = ("0", "1", "2", "3+")
+
+
+def hand_lengths(n: int, seed: int) -> dict[str, float]:
+    """Hand length (m, wrist to middle fingertip) of the first ``n`` simulated people of a
+    draw seed, by participant id."""
+    from pipeline.simulate.participant import sample_participants
+
+    return {p.pid: p.person.hand_length_m for p in sample_participants(n, seed)}
+
+
+def held_out_evaluation(model: Any, held: dict[str, Any], cfg: Any, gripper: Any,
+                        lengths: dict[str, float]) -> dict[str, Any]:
+    """The unseen-people figures of one model on the held-out draw's banks."""
+    u = evaluate_model(model, held, replace(cfg, sensors=[]), gripper)["unseen"]
+    return {"acc_mean": u["acc_mean"], "acc_min": u["acc_min"],
+            "worst_person": u["worst_person"],
+            "worst_hand_length_m": lengths[u["worst_person"]],
+            "hold_flips_per_s_max": u["hold_flips_per_s_max"],
+            "people": {p["person"]: p["accuracy"] for p in u["people"]}}
+
+
+def length_accuracy_r(groups: list[tuple[dict[str, float], dict[str, float]]]) -> float:
+    """Pearson r of hand length and accuracy over the people of every (lengths, accuracy
+    by person) group."""
+    x = [lengths[p] for lengths, acc in groups for p in acc]
+    y = [a for _, acc in groups for a in acc.values()]
+    return float(np.corrcoef(x, y)[0, 1])
 
 
 def _cv_job(args: tuple) -> dict[str, Any]:
@@ -129,14 +162,22 @@ def main() -> None:
     ap.add_argument("--simulated", type=Path, default=Path("dataset/derived/simulated"))
     ap.add_argument("--profile", default="quick")
     ap.add_argument("--no-cv", action="store_true", help="skip deployed_cv_accuracy")
+    ap.add_argument("--held-out-seed", type=int, default=None,
+                    help="draw seed of the held-out people (default: the simulate seed + 1000)")
     ap.add_argument("--out", type=Path, default=Path("bench/results/perception.json"))
     args = ap.parse_args()
     torch.set_num_threads(1)
     t0 = time.perf_counter()
     cfg, tcfg, sim_seed = protocol_settings(args.profile)
     sets = render_sets(cfg, sim_seed, tcfg.crop)
+    held_seed = sim_seed + 1000 if args.held_out_seed is None else args.held_out_seed
+    held = render_sets(replace(cfg, sensors=[]), held_seed, tcfg.crop)
+    lengths, held_lengths = hand_lengths(cfg.people, sim_seed), hand_lengths(cfg.people,
+                                                                             held_seed)
     palms = read_real_palms()
     out: dict[str, Any] = {"profile": args.profile, "gripper": tcfg.gripper.to_dict(),
+                           "held_out_seed": held_seed,
+                           "hand_length_m": {"protocol": lengths, "held_out": held_lengths},
                            "generalisation": cfg.__dict__ | {"sensors": list(cfg.sensors)}}
     cv = {} if args.no_cv else deployed_cv(args.profile, args.models, args.hands)
     for fam in ("cnn", "lrcn"):
@@ -150,6 +191,10 @@ def main() -> None:
         row.pop("model")
         row["cross_sensor_by_profile"] = {s: v["acc_mean"] for s, v in ev["cross_sensor"].items()}
         row["people"] = {p["person"]: p["accuracy"] for p in ev["unseen"]["people"]}
+        row["held_out_people"] = held_out_evaluation(model, held, cfg, tcfg.gripper,
+                                                     held_lengths)
+        row["hand_length_accuracy_r"] = length_accuracy_r(
+            [(lengths, row["people"]), (held_lengths, row["held_out_people"]["people"])])
         row["cid"] = model.config.cid
         row["deployed"] = "deploy" in read_meta(path)
         if fam in cv:

@@ -14,8 +14,10 @@ from pipeline.classify.train import (
     WindowSet,
     fit,
     forward_rows,
+    lr_schedule,
     metrics,
     predict_proba,
+    steps_per_epoch,
 )
 from pipeline.errors import UserError
 from tests._fixtures_classifier import make_hands
@@ -107,6 +109,63 @@ def test_train_config_rejects_unknown_keys_and_bad_values():
         TrainConfig.from_dict({"epochs": 1, "momentum": 0.9})
     with pytest.raises(UserError, match="epochs"):
         TrainConfig(epochs=0)
+
+
+def test_steps_per_epoch_counts_the_batches_fit_takes():
+    from pipeline.classify.train import _batches
+
+    for n, cfg, cap in [(100, TrainConfig(batch_size=16), None),
+                        (100, TrainConfig(batch_size=16, windows_per_epoch=33), None),
+                        (100, TrainConfig(batch_size=10, block=4), 3)]:
+        batches = _batches(n, cfg, np.random.default_rng(0))[:cap]
+        assert steps_per_epoch(n, cfg, cap) == len(batches)
+
+
+def test_cosine_schedule_falls_from_lr_to_zero_over_the_run():
+    cfg = TrainConfig(epochs=3, lr=2e-3, lr_schedule="cosine")
+    opt = torch.optim.Adam([torch.nn.Parameter(torch.zeros(1))], lr=cfg.lr)
+    sched = lr_schedule(opt, cfg, per_epoch=5)
+    rates = []
+    for _ in range(15):
+        rates.append(opt.param_groups[0]["lr"])
+        opt.step()
+        sched.step()
+    assert rates[0] == pytest.approx(cfg.lr)
+    assert np.all(np.diff(rates) < 0)
+    assert opt.param_groups[0]["lr"] == pytest.approx(0.0, abs=1e-12)
+    assert rates[7] == pytest.approx(cfg.lr / 2 * (1 + np.cos(np.pi * 7 / 15)))
+    assert lr_schedule(opt, TrainConfig(), per_epoch=5) is None
+    with pytest.raises(UserError, match="lr_schedule"):
+        TrainConfig(lr_schedule="step")
+
+
+def test_weight_averaging_keeps_the_mean_of_the_last_epochs_steps(hands, monkeypatch):
+    """average_epochs = 1: the model is the mean of the weights after each step of the
+    last epoch; 0 leaves the last step's weights."""
+    import pipeline.classify.train as train_mod
+
+    after_steps = []
+
+    class RecordingAdam(torch.optim.Adam):
+        def step(self, closure=None):
+            out = super().step(closure)
+            after_steps.append([q.detach().clone() for g in self.param_groups
+                                for q in g["params"]])
+            return out
+
+    monkeypatch.setattr(train_mod.torch.optim, "Adam", RecordingAdam)
+    cfg = CNNConfig((5,), 2, (8, 0), (0.0, 0.0))
+    plain, _ = _train(cfg, hands, epochs=2, windows_per_epoch=64)
+    last = [q.detach() for q in plain.parameters()]
+    assert all(torch.equal(a, b) for a, b in zip(last, after_steps[-1], strict=True))
+    after_steps.clear()
+    averaged, _ = _train(cfg, hands, epochs=2, windows_per_epoch=64, average_epochs=1)
+    steps = after_steps[len(after_steps) // 2:]  # the second epoch's 4 steps of 16 windows
+    assert len(steps) == 4
+    for q, *per_step in zip(averaged.parameters(), *steps, strict=True):
+        torch.testing.assert_close(q.detach(), torch.stack(per_step).mean(0))
+    with pytest.raises(UserError, match="average_epochs"):
+        TrainConfig(epochs=2, average_epochs=3)
 
 
 def test_threshold_baseline_finds_the_separating_cut():

@@ -35,6 +35,8 @@ from torch import nn
 from pipeline.classify.models import CNN, LRCN
 from pipeline.errors import UserError
 
+LR_SCHEDULES = ("constant", "cosine")
+
 
 @dataclass(frozen=True)
 class TrainConfig:
@@ -54,6 +56,10 @@ class TrainConfig:
     channels_last: bool = False  # NHWC layout of the conv weights and crops while training
     # (the same model, another summation order): faster for the quick profile's small convs
     # on CPU (bench/classifier.py, channels_last_speedup_*), so a profile choice
+    lr_schedule: str = "constant"  # "constant" (Keras' default) or "cosine": the rate falls
+    # from lr to 0 over the run's steps, so the last weights are not one noisy step's
+    average_epochs: int = 0  # >0: the trained model is the mean of the weights after every
+    # step of the last this-many epochs (stochastic weight averaging), not the last step's
 
     def __post_init__(self) -> None:
         if self.epochs < 1 or self.batch_size < 1 or self.block < 1 or not self.lr > 0:
@@ -61,6 +67,12 @@ class TrainConfig:
                             f"lr > 0; got {asdict(self)}")
         if self.windows_per_epoch is not None and self.windows_per_epoch < 1:
             raise UserError("classifier.train.windows_per_epoch must be >= 1 or null")
+        if not 0 <= self.average_epochs <= self.epochs:
+            raise UserError(f"classifier.train.average_epochs must be in 0..epochs "
+                            f"({self.epochs}); got {self.average_epochs}")
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise UserError(f"classifier.train.lr_schedule = {self.lr_schedule!r}; expected "
+                            f"one of {list(LR_SCHEDULES)}")
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> TrainConfig:
@@ -161,6 +173,24 @@ def _batches(n_windows: int, cfg: TrainConfig, rng: np.random.Generator) -> list
     return [order[i:i + cfg.batch_size] for i in range(0, len(order), cfg.batch_size)]
 
 
+def steps_per_epoch(n_windows: int, cfg: TrainConfig, max_batches: int | None = None) -> int:
+    """Adam steps of one epoch of :func:`fit` (the batches of :func:`_batches`)."""
+    n = n_windows if cfg.windows_per_epoch is None else min(n_windows, cfg.windows_per_epoch)
+    steps = -(-n // cfg.batch_size)
+    return steps if max_batches is None else min(steps, max_batches)
+
+
+def lr_schedule(opt: torch.optim.Optimizer, cfg: TrainConfig,
+                per_epoch: int) -> torch.optim.lr_scheduler.LRScheduler | None:
+    """The rate schedule of ``cfg.lr_schedule``, stepped after every Adam step (None: constant)."""
+    if cfg.lr_schedule == "constant":
+        return None
+    total = max(cfg.epochs * per_epoch, 1)
+    # cosine from lr at the first step to 0 after the last one
+    return torch.optim.lr_scheduler.LambdaLR(
+        opt, lambda step: 0.5 * (1.0 + np.cos(np.pi * min(step, total) / total)))
+
+
 #: augmentation hook: (crops (M, 50, 50) uint8, group (M,) int, rng) -> augmented crops;
 #: crops of one group (a window, or a block of overlapping windows) share one transform
 Augment = Callable[[np.ndarray, np.ndarray, np.random.Generator], np.ndarray]
@@ -205,12 +235,15 @@ def fit(model: CNN | LRCN, data: WindowSet, cfg: TrainConfig, seed: int,
         model.to(memory_format=torch.channels_last)
     rng = np.random.default_rng(seed)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    schedule = lr_schedule(opt, cfg, steps_per_epoch(len(data), cfg, max_batches))
     loss_fn = nn.CrossEntropyLoss()
     labels = torch.from_numpy(data.labels).to(dev)
     model.train()
     history, seen = [], 0
+    # torch's AveragedModel keeps the running mean (no BatchNorm here, so nothing to refresh)
+    averaged = torch.optim.swa_utils.AveragedModel(model) if cfg.average_epochs else None
     t0 = time.perf_counter()
-    for _ in range(cfg.epochs):
+    for epoch in range(cfg.epochs):
         total, count = 0.0, 0
         batches = _batches(len(data), cfg, rng)
         for idx in batches[:max_batches]:
@@ -225,11 +258,19 @@ def fit(model: CNN | LRCN, data: WindowSet, cfg: TrainConfig, seed: int,
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
+            if schedule is not None:
+                schedule.step()
+            if averaged is not None and epoch >= cfg.epochs - cfg.average_epochs:
+                averaged.update_parameters(model)
             total += loss.item() * len(idx)
             count += len(idx)
         history.append(total / count)
         seen += count
     seconds = time.perf_counter() - t0
+    if averaged is not None:
+        with torch.no_grad():
+            for p, q in zip(model.parameters(), averaged.module.parameters(), strict=True):
+                p.copy_(q)
     if channels_last:  # back to the default layout: saved and streamed models expect it
         model.to(memory_format=torch.contiguous_format)
     model.eval()
