@@ -15,8 +15,8 @@ user in several ways, compared here side by side on the same rendered people:
 
 and ``none`` (the profile's crop, threshold 0.5, the default band). Each is scored on the
 unseen people of the generalisation protocol (the simulated cohort's first
-``classifier.generalisation.people``, grab cycles in the task region, rendered again with
-the user's crop where it is scaled; ``pipeline.classify.generalise.score_banks``):
+``classifier.generalisation.people``, or as many of another draw, ``--people-seed``; grab
+cycles in the task region, rendered again with the user's crop where it is scaled; ``pipeline.classify.generalise.score_banks``):
 per-person accuracy, flips while holding and reaction after the teleop gripper. Ratios are
 errors of a method over the errors without adaptation (mean and worst person), measured in
 one run.
@@ -127,12 +127,17 @@ def main() -> None:
     ap.add_argument("--models", type=Path, default=Path("dataset/derived/models"))
     ap.add_argument("--profile", default="quick")
     ap.add_argument("--out", type=Path, default=Path("bench/results/hand_adapt.json"))
+    ap.add_argument("--people-seed", type=int, default=None,
+                    help="draw seed of the people (default: the protocol's, the simulate "
+                         "seed; perception.py's held-out draw is the simulate seed + 1000)")
     args = ap.parse_args()
     torch.set_num_threads(2)
     t0 = time.perf_counter()
     from pipeline.simulate.participant import sample_participants
 
     cfg, tcfg, sim_seed = protocol_settings(args.profile)
+    if args.people_seed is not None:
+        sim_seed = args.people_seed
     people = sample_participants(cfg.people, sim_seed)
     pids = [sp.pid for sp in people]
     fams = [f for f in ("cnn", "lrcn") if (args.models / f"{f}.safetensors").is_file()]
@@ -150,7 +155,8 @@ def main() -> None:
     for f in fams:  # the models share their training set, so usually one more rendering
         cut.setdefault(tuple(scales[f]), render(scales[f]) if any(
             s != 1.0 for s in scales[f]) else plain)
-    out: dict[str, Any] = {"profile": args.profile, "people": cfg.people, "lambdas": LAMBDAS}
+    out: dict[str, Any] = {"profile": args.profile, "people": cfg.people, "people_seed": sim_seed,
+                           "lambdas": LAMBDAS}
     for fam in fams:
         model = load_model(args.models / f"{fam}.safetensors")
         model.eval()
