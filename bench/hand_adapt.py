@@ -16,7 +16,8 @@ user in several ways, compared here side by side on the same rendered people:
 and ``none`` (the profile's crop, threshold 0.5, the default band). Each is scored on the
 unseen people of the generalisation protocol (the simulated cohort's first
 ``classifier.generalisation.people``, or as many of another draw, ``--people-seed``; grab
-cycles in the task region, rendered again with the user's crop where it is scaled; ``pipeline.classify.generalise.score_banks``):
+cycles in the task region, rendered again with the user's crop where it is scaled;
+``pipeline.classify.generalise.score_banks``):
 per-person accuracy, flips while holding and reaction after the teleop gripper. Ratios are
 errors of a method over the errors without adaptation (mean and worst person), measured in
 one run.
@@ -46,7 +47,7 @@ from pipeline.classify.adapt import (
     prompt_mask,
     scaled_crop,
 )
-from pipeline.classify.generalise import protocol_settings, score_banks
+from pipeline.classify.generalise import HELD_OUT_OFFSET, protocol_settings, score_banks
 from pipeline.classify.modelfile import load_model
 from pipeline.kinect import FPS
 
@@ -127,9 +128,11 @@ def main() -> None:
     ap.add_argument("--models", type=Path, default=Path("dataset/derived/models"))
     ap.add_argument("--profile", default="quick")
     ap.add_argument("--out", type=Path, default=Path("bench/results/hand_adapt.json"))
-    ap.add_argument("--people-seed", type=int, default=None,
-                    help="draw seed of the people (default: the protocol's, the simulate "
-                         "seed; perception.py's held-out draw is the simulate seed + 1000)")
+    who = ap.add_mutually_exclusive_group()
+    who.add_argument("--people-seed", type=int, default=None,
+                     help="draw seed of the people (default: the protocol's, the simulate seed)")
+    who.add_argument("--held-out", action="store_true",
+                     help="the held-out draw of bench/perception.py (the simulate seed + 1000)")
     args = ap.parse_args()
     torch.set_num_threads(2)
     t0 = time.perf_counter()
@@ -138,6 +141,8 @@ def main() -> None:
     cfg, tcfg, sim_seed = protocol_settings(args.profile)
     if args.people_seed is not None:
         sim_seed = args.people_seed
+    elif args.held_out:
+        sim_seed += HELD_OUT_OFFSET
     people = sample_participants(cfg.people, sim_seed)
     pids = [sp.pid for sp in people]
     fams = [f for f in ("cnn", "lrcn") if (args.models / f"{f}.safetensors").is_file()]

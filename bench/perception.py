@@ -52,6 +52,7 @@ from pipeline.atomic import write_json
 from pipeline.classify.data import cell_sets, load_hands
 from pipeline.classify.deployed import deploy_section, family_augment, resolve, train_deployed
 from pipeline.classify.generalise import (
+    HELD_OUT_OFFSET,
     evaluate_model,
     protocol_settings,
     render_sets,
@@ -170,7 +171,7 @@ def main() -> None:
     t0 = time.perf_counter()
     cfg, tcfg, sim_seed = protocol_settings(args.profile)
     sets = render_sets(cfg, sim_seed, tcfg.crop)
-    held_seed = sim_seed + 1000 if args.held_out_seed is None else args.held_out_seed
+    held_seed = sim_seed + HELD_OUT_OFFSET if args.held_out_seed is None else args.held_out_seed
     held = render_sets(replace(cfg, sensors=[]), held_seed, tcfg.crop)
     lengths, held_lengths = hand_lengths(cfg.people, sim_seed), hand_lengths(cfg.people,
                                                                              held_seed)

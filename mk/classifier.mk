@@ -48,3 +48,9 @@ BENCH_TARGETS += bench/results/perception.json
 bench/results/hand_adapt.json: $(BENCH_HAND_ADAPT_SRC) $(PROFILE_FILE) $(CLF_OUT) | $(INSTALLED)
 	$(PY) bench/hand_adapt.py --profile "$$PROFILE" --models $(CLF_MODELS) --out $@
 BENCH_TARGETS += bench/results/hand_adapt.json
+
+# The same on the held-out draw of people of bench/perception.py (the simulate seed + 1000).
+bench/results/hand_adapt_held_out.json: $(BENCH_HAND_ADAPT_SRC) $(PROFILE_FILE) $(CLF_OUT) \
+    | $(INSTALLED)
+	$(PY) bench/hand_adapt.py --profile "$$PROFILE" --models $(CLF_MODELS) --held-out --out $@
+BENCH_TARGETS += bench/results/hand_adapt_held_out.json

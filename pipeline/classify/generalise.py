@@ -43,6 +43,11 @@ CSV_COLUMNS: Final[tuple[str, ...]] = (
     "cross_sensor_acc", "ece", "real_open_palms_open_fraction")
 
 
+#: the held-out draw of the benchmarks (bench/perception.py, bench/hand_adapt.py): people of
+#: the draw seed simulate seed + this, who took no part in choosing the deployed recipes
+HELD_OUT_OFFSET: Final[int] = 1000
+
+
 @dataclass(frozen=True)
 class GeneralisationConfig:
     """Sizes of the protocol (profile ``classifier.generalisation``)."""
