@@ -91,10 +91,11 @@ def hand_lengths(n: int, seed: int) -> dict[str, float]:
     return {p.pid: p.person.hand_length_m for p in sample_participants(n, seed)}
 
 
-def held_out_evaluation(model: Any, held: dict[str, Any], cfg: Any, gripper: Any,
+def held_out_evaluation(model: Any, held: dict[str, Any], held_cfg: Any, gripper: Any,
                         lengths: dict[str, float]) -> dict[str, Any]:
-    """The unseen-people figures of one model on the held-out draw's banks."""
-    u = evaluate_model(model, held, replace(cfg, sensors=[]), gripper)["unseen"]
+    """The unseen-people figures of one model on the held-out draw's banks (rendered with
+    ``held_cfg``, the protocol without its other sensors)."""
+    u = evaluate_model(model, held, held_cfg, gripper)["unseen"]
     return {"acc_mean": u["acc_mean"], "acc_min": u["acc_min"],
             "worst_person": u["worst_person"],
             "worst_hand_length_m": lengths[u["worst_person"]],
@@ -172,7 +173,8 @@ def main() -> None:
     cfg, tcfg, sim_seed = protocol_settings(args.profile)
     sets = render_sets(cfg, sim_seed, tcfg.crop)
     held_seed = sim_seed + HELD_OUT_OFFSET if args.held_out_seed is None else args.held_out_seed
-    held = render_sets(replace(cfg, sensors=[]), held_seed, tcfg.crop)
+    held_cfg = replace(cfg, sensors=[])  # the unseen-people test only
+    held = render_sets(held_cfg, held_seed, tcfg.crop)
     lengths, held_lengths = hand_lengths(cfg.people, sim_seed), hand_lengths(cfg.people,
                                                                              held_seed)
     palms = read_real_palms()
@@ -192,7 +194,7 @@ def main() -> None:
         row.pop("model")
         row["cross_sensor_by_profile"] = {s: v["acc_mean"] for s, v in ev["cross_sensor"].items()}
         row["people"] = {p["person"]: p["accuracy"] for p in ev["unseen"]["people"]}
-        row["held_out_people"] = held_out_evaluation(model, held, cfg, tcfg.gripper,
+        row["held_out_people"] = held_out_evaluation(model, held, held_cfg, tcfg.gripper,
                                                      held_lengths)
         row["hand_length_accuracy_r"] = length_accuracy_r(
             [(lengths, row["people"]), (held_lengths, row["held_out_people"]["people"])])
