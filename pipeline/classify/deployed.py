@@ -173,8 +173,11 @@ def deploy_cli_step(profile: str, data: HandsData, models: Path, tables: Path,
                                                  "models": recs or {}})
     if recs:
         for f, r in recs.items():
+            avg = r["train"].get("average_epochs", 0)
             print(f"deployed {f}: {r['cid']} ({r['source']}), {r['train']['epochs']} epochs of "
-                  f"{r['n_train_windows']} windows, augmentation "
+                  f"{r['n_train_windows']} windows"
+                  + (f" (weights averaged over the last {avg})" if avg else "")
+                  + ", augmentation "
                   f"{'on' if r['augment'] else 'off'}, {r['seconds']:.0f} s")
 
 
