@@ -50,7 +50,7 @@ import torch
 
 from pipeline.atomic import write_json
 from pipeline.classify.data import cell_sets, load_hands
-from pipeline.classify.deployed import deploy_section, family_augment, resolve, train_deployed
+from pipeline.classify.deployed import deploy_section, train_recipes
 from pipeline.classify.generalise import (
     HELD_OUT_OFFSET,
     evaluate_model,
@@ -111,43 +111,45 @@ def length_accuracy_r(groups: list[tuple[dict[str, float], dict[str, float]]]) -
     return float(np.corrcoef(x, y)[0, 1])
 
 
-def _cv_job(args: tuple) -> dict[str, Any]:
-    """Train one fold of a deployed recipe -> its accuracy, and its test frames and errors
-    by distance to the nearest label change (``DISTANCE_BINS``)."""
-    cfg, train, aug, data, seed, fold = args
-    model, rec = train_deployed(cfg, train, aug, data, seed, protocol="episode", fold=fold)
-    _, test = cell_sets(data, "episode", fold, cfg.n, 15)
-    wrong = (predict_proba(model, test) > 0.5) != test.labels.astype(bool)
-    # a window's last row is its labelled frame
-    dist = np.minimum(label_change_distance(data.index)[test.rows[:, -1]], 3)
-    return {"accuracy": rec["metrics"]["accuracy"],
-            "frames": [int((dist == k).sum()) for k in range(4)],
-            "errors": [int((wrong & (dist == k)).sum()) for k in range(4)],
-            "far_closed_read_open": int((wrong & (dist == 3) & (test.labels == 1)).sum())}
+def _cv_job(args: tuple) -> dict[str, dict[str, Any]]:
+    """Train one episode fold of the deployed recipes (one thread each) -> per family its
+    accuracy, and its test frames and errors by distance to the nearest label change
+    (``DISTANCE_BINS``)."""
+    profile, data, selected, seed, fold = args
+    trained = train_recipes(profile, data, selected, seed, protocol="episode", fold=fold,
+                            threads={f: 1 for f in selected})
+    out = {}
+    for fam, (model, rec) in trained.items():
+        _, test = cell_sets(data, "episode", fold, selected[fam].n, 15)
+        wrong = (predict_proba(model, test) > 0.5) != test.labels.astype(bool)
+        # a window's last row is its labelled frame
+        dist = np.minimum(label_change_distance(data.index)[test.rows[:, -1]], 3)
+        out[fam] = {"accuracy": rec["metrics"]["accuracy"],
+                    "frames": [int((dist == k).sum()) for k in range(4)],
+                    "errors": [int((wrong & (dist == k)).sum()) for k in range(4)],
+                    "far_closed_read_open": int((wrong & (dist == 3)
+                                                 & (test.labels == 1)).sum())}
+    return out
 
 
 def deployed_cv(profile: str, models: Path, hands: Path) -> dict[str, dict[str, Any]]:
     """Cross-validated accuracy (paper's episode folds, mean) of each deployed model's
-    recipe, with both folds' test frames and errors by distance to a label change."""
+    recipe, with both folds' test frames and errors by distance to a label change. The
+    folds train side by side, each family after the one whose features it starts from."""
     section = deploy_section(profile) or {}
     data = load_hands(hands)
     seed = int(profile_section(profile, "classifier").get("seed", 0))
-    tasks, fams = [], []
-    for fam in ("cnn", "lrcn"):
-        path = models / f"{fam}.json"
-        if fam not in section or not path.is_file():
-            continue
-        cfg = config_from_dict(read_meta(path)["config"])
-        _, train, _ = resolve(section, fam, cfg)
-        aug = family_augment(profile, fam)
-        for fold in (0, 1):
-            tasks.append((cfg, train, aug, data, seed, fold))
-            fams.append(fam)
+    # the saved models' configurations stand for the grid's selection
+    selected = {fam: config_from_dict(read_meta(models / f"{fam}.json")["config"])
+                for fam in ("cnn", "lrcn") if fam in section and (models / f"{fam}.json").is_file()}
+    if not selected:
+        return {}
     with ProcessPoolExecutor(max_workers=2) as pool:
-        jobs = list(pool.map(_cv_job, tasks))
+        folds = list(pool.map(_cv_job, [(profile, data, selected, seed, fold)
+                                        for fold in (0, 1)]))
     out: dict[str, dict[str, Any]] = {}
-    for f in set(fams):
-        mine = [j for g, j in zip(fams, jobs, strict=True) if g == f]
+    for f in selected:
+        mine = [fold[f] for fold in folds]
         out[f] = {"accuracy": float(np.mean([j["accuracy"] for j in mine])),
                   "by_label_distance": {
                       "bins": list(DISTANCE_BINS),

@@ -6,11 +6,13 @@ from __future__ import annotations
 import json
 
 import pytest
+import torch
 from _fixtures_classifier import make_hands, tiny_profile
 
-from pipeline.classify.deployed import PAPER_BEST, resolve
+from pipeline.classify.data import load_hands
+from pipeline.classify.deployed import PAPER_BEST, features_source, resolve, train_recipes
 from pipeline.classify.modelfile import load_model, read_meta
-from pipeline.classify.models import config_from_dict, weight_count
+from pipeline.classify.models import build_model, config_from_dict, weight_count
 from pipeline.cli import run_commands
 from pipeline.errors import UserError
 
@@ -75,3 +77,54 @@ def test_paper_best_is_table_1_row_1_and_bad_choices_are_user_errors():
         resolve({"lrcn": {}}, "lrcn", None)
     with pytest.raises(UserError, match="augmentation"):
         resolve({"cnn": {"config": "paper", "augmentation": {}}}, "cnn", None)
+
+
+FROZEN = {"augment": False,
+          "train": {"epochs": 2, "batch_size": 16, "lr": 0.01, "windows_per_epoch": None},
+          "cnn": {"config": {"kernels": [5], "filters": 3, "dense": [6, 0],
+                             "dropout": [0.0, 0.0]}},
+          "lrcn": {"config": {"kernels": [5], "filters": 3, "units": 4, "dropout": [0.0, 0.0],
+                              "n": 4}, "features_from": "cnn", "train": {"block": 4}}}
+
+
+def _state(module):
+    return {k: v.detach().clone() for k, v in module.state_dict().items()}
+
+
+def test_features_from_trains_on_the_sources_frozen_conv_layers(tmp_path):
+    """The LRCN's conv layers are the trained CNN's, bit for bit, after its own training;
+    its LSTM and output layer learned (they left their seed's initial values)."""
+    hands = load_hands(make_hands(tmp_path / "hands", people=3, frames=40))
+    prof = tiny_profile(tmp_path / "tiny.json", deploy=FROZEN)
+    trained = train_recipes(str(prof), hands, {}, seed=0)
+    (cnn, cnn_rec), (lrcn, rec) = trained["cnn"], trained["lrcn"]
+    assert list(trained) == ["cnn", "lrcn"]  # the source first, though it takes two threads
+    for k, v in _state(cnn.features).items():
+        assert torch.equal(v, lrcn.features.state_dict()[k])
+    assert not any(p.requires_grad for p in lrcn.features.parameters())
+    torch.manual_seed(0)
+    fresh = build_model(lrcn.config)
+    assert not torch.equal(fresh.head.weight, lrcn.head.weight)
+    assert rec["features_from"] == {"family": "cnn", "cid": cnn_rec["cid"]}
+    assert rec["features_frozen"] and not cnn_rec["features_frozen"]
+
+
+@pytest.mark.parametrize("lrcn, match", [
+    ({"config": {"kernels": [3], "filters": 3, "units": 4, "dropout": [0.0, 0.0], "n": 4},
+      "features_from": "cnn"}, "conv layers must match"),
+    ({"config": "selected", "features_from": "lrcn"}, "expected the other family"),
+    ({"config": "selected", "features_from": "rnn"}, "expected the other family"),
+])
+def test_bad_features_from_is_one_user_error_before_training(tmp_path, lrcn, match):
+    prof = tiny_profile(tmp_path / "tiny.json", deploy={**FROZEN, "lrcn": lrcn})
+    hands = load_hands(make_hands(tmp_path / "hands", people=2, frames=20))
+    selected = {"lrcn": config_from_dict({"family": "lrcn", "kernels": [5], "filters": 2,
+                                          "units": 4, "dropout": [0.0, 0.0], "n": 4})}
+    with pytest.raises(UserError, match=match):
+        train_recipes(str(prof), hands, selected, seed=0)
+
+
+def test_features_from_a_family_that_starts_from_features_is_refused():
+    section = {"cnn": {"features_from": "lrcn"}, "lrcn": {"features_from": "cnn"}}
+    with pytest.raises(UserError, match="trained from scratch"):
+        features_source(section, "lrcn")

@@ -11,6 +11,10 @@ CNN with two torch threads (it costs about four times the LRCN, so side by side 
 one-thread processes the second core idled for most of the step), the LRCN with one, the
 only count that gave it the same weights on every run (:data:`TRAIN_THREADS`).
 
+A family may start from another's trained conv layers and keep them frozen
+(``classifier.deploy.<family>.features_from``): the quick LRCN learns only its LSTM and output
+layer on the deployed CNN's features, so that family trains after its source.
+
 ``python -m pipeline grid --paper-exact`` skips this step, so the saved models are the grid's
 final models trained exactly as the paper's method (no augmentation).
 """
@@ -76,10 +80,10 @@ def resolve(section: dict[str, Any], family: str,
             selected: ModelConfig | None) -> tuple[ModelConfig, TrainConfig, str]:
     """(configuration, training settings, where the configuration came from) of a family."""
     fam = dict(section.get(family) or {})
-    unknown = set(fam) - {"config", "train", "augment"}
+    unknown = set(fam) - {"config", "train", "augment", "features_from"}
     if unknown:
         raise UserError(f"classifier.deploy.{family}: unknown keys {sorted(unknown)}; "
-                        "expected some of ['augment', 'config', 'train']")
+                        "expected some of ['augment', 'config', 'features_from', 'train']")
     choice = fam.get("config", "selected")
     if choice == "selected":
         if selected is None:
@@ -98,15 +102,45 @@ def resolve(section: dict[str, Any], family: str,
     return cfg, train, source
 
 
+def features_source(section: dict[str, Any], family: str) -> str | None:
+    """The family whose trained conv layers ``family`` starts from, frozen
+    (``classifier.deploy.<family>.features_from``), or None."""
+    src = (section.get(family) or {}).get("features_from")
+    if src is None:
+        return None
+    if src == family or src not in ("cnn", "lrcn") or src not in section:
+        raise UserError(f"classifier.deploy.{family}.features_from = {src!r}; expected the "
+                        "other family of classifier.deploy")
+    if (section.get(src) or {}).get("features_from") is not None:
+        raise UserError(f"classifier.deploy.{family}.features_from = {src!r}, which itself "
+                        "starts from other features; expected a family trained from scratch")
+    return src
+
+
+def check_features(family: str, cfg: ModelConfig, src: str, src_cfg: ModelConfig) -> None:
+    """One line (UserError) unless ``cfg``'s conv layers have the shapes of ``src_cfg``'s."""
+    if (cfg.kernels, cfg.filters) != (src_cfg.kernels, src_cfg.filters):
+        raise UserError(f"classifier.deploy.{family}.features_from = {src!r}: {cfg.cid} has "
+                        f"kernels {list(cfg.kernels)} and {cfg.filters} filters, "
+                        f"{src_cfg.cid} {list(src_cfg.kernels)} and {src_cfg.filters}; "
+                        "the conv layers must match")
+
+
 def train_deployed(cfg: ModelConfig, train: TrainConfig, aug: AugmentConfig | None,
                    data: HandsData, seed: int, protocol: str = "all", fold: int = 0,
-                   test_n: int = 15, threads: int = 1) -> tuple[torch.nn.Module, dict[str, Any]]:
+                   test_n: int = 15, threads: int = 1,
+                   features: torch.nn.Module | None = None
+                   ) -> tuple[torch.nn.Module, dict[str, Any]]:
     """Train one deployed model (on everything, or one CV fold) with ``threads`` torch
-    threads -> (model, record)."""
+    threads -> (model, record). ``features``: trained conv layers copied into the model and
+    kept frozen (only the layers after them learn)."""
     torch.set_num_threads(threads)
     tr, te = cell_sets(data, protocol, fold, cfg.n, test_n)
     torch.manual_seed(seed)
     model = build_model(cfg)
+    if features is not None:
+        model.features.load_state_dict(features.state_dict())
+        model.features.requires_grad_(False)  # Adam skips parameters without gradients
     hook = None
     if aug is not None:
         def hook(crops: np.ndarray, groups: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -116,7 +150,7 @@ def train_deployed(cfg: ModelConfig, train: TrainConfig, aug: AugmentConfig | No
     rec: dict[str, Any] = {"config": cfg.to_dict(), "cid": cfg.cid, "weights": weight_count(cfg),
                            "train": asdict(train), "augment": aug.to_dict() if aug else None,
                            "protocol": protocol, "fold": fold, "threads": threads,
-                           "n_train_windows": len(tr),
+                           "n_train_windows": len(tr), "features_frozen": features is not None,
                            "train_loss": hist["train_loss"],
                            "seconds": round(time.perf_counter() - t0, 2)}
     if len(te):
@@ -124,35 +158,60 @@ def train_deployed(cfg: ModelConfig, train: TrainConfig, aug: AugmentConfig | No
     return model, rec
 
 
+def train_recipes(profile: str, data: HandsData, selected: dict[str, ModelConfig | None],
+                  seed: int, protocol: str = "all", fold: int = 0,
+                  threads: dict[str, int] | None = None
+                  ) -> dict[str, tuple[torch.nn.Module, dict[str, Any]]]:
+    """Train every family of ``classifier.deploy`` (on everything, or one CV fold), one after
+    the other -> {family: (model, record)}.
+
+    threads: torch threads per family (default :data:`TRAIN_THREADS`). The one-thread family
+    goes first (the grid command renders the generalisation sets on the other core meanwhile,
+    ``generalise.rendering_in_background``) unless it starts from the other's features.
+    """
+    section = deploy_section(profile) or {}
+    fams = [f for f in ("cnn", "lrcn") if f in section]
+    threads = dict(TRAIN_THREADS if threads is None else threads)
+    sources = {f: features_source(section, f) for f in fams}
+    fams.sort(key=lambda f: (sources[f] is not None, threads[f]))
+    plan = {}
+    for f in fams:  # every configuration resolved and checked before anything trains
+        cfg, train, source = resolve(section, f, selected.get(f))
+        plan[f] = (cfg, train, source)
+        if sources[f] is not None:
+            check_features(f, cfg, sources[f], plan[sources[f]][0])
+    before = torch.get_num_threads()
+    out: dict[str, tuple[torch.nn.Module, dict[str, Any]]] = {}
+    try:
+        for f in fams:
+            cfg, train, source = plan[f]
+            src = sources[f]
+            model, rec = train_deployed(cfg, train, family_augment(profile, f), data, seed,
+                                        protocol, fold, threads=threads[f],
+                                        features=out[src][0].features if src else None)
+            rec["source"] = source
+            if src is not None:
+                rec["features_from"] = {"family": src, "cid": out[src][1]["cid"]}
+            out[f] = (model, rec)
+    finally:
+        torch.set_num_threads(before)
+    return out
+
+
 def deploy_models(profile: str, data: HandsData, models: Path,
                   selected: dict[str, ModelConfig | None], seed: int) -> dict[str, Any]:
-    """Train and save the deployed model of every family in ``classifier.deploy``, one
-    family after the other, each with its :data:`TRAIN_THREADS` torch threads (the same
-    weights on every run).
+    """Train and save the deployed model of every family in ``classifier.deploy``
+    (:func:`train_recipes`, each family with its :data:`TRAIN_THREADS` torch threads: the
+    same weights on every run).
 
     Returns {family: record} (also stored in each model's JSON under ``"deploy"``).
     """
-    section = deploy_section(profile)
-    if not section:
+    if not deploy_section(profile):
         return {}
-    fams = [f for f in ("cnn", "lrcn") if f in section]
-    # the one-thread family first: the grid command renders the generalisation sets on the
-    # other core meanwhile (generalise.rendering_in_background)
-    fams.sort(key=lambda f: TRAIN_THREADS[f])
-    tasks = []
-    for f in fams:
-        cfg, train, source = resolve(section, f, selected.get(f))
-        tasks.append(((cfg, train, family_augment(profile, f), data, seed), source))
-    before = torch.get_num_threads()
-    try:
-        results = [train_deployed(*args, threads=TRAIN_THREADS[f])
-                   for f, (args, _) in zip(fams, tasks, strict=True)]
-    finally:
-        torch.set_num_threads(before)
+    trained = train_recipes(profile, data, selected, seed)
     out = {}
     code = code_hash()
-    for f, (_, source), (model, rec) in sorted(zip(fams, tasks, results, strict=True)):
-        rec["source"] = source
+    for f, (model, rec) in sorted(trained.items()):
         save_model(model, models / f, {"deploy": rec, "dataset_hash": data.hash,
                                        "code_hash": code, "profile": profile,
                                        "crop": data.crop, "hand_fill": training_hand_fill(data)})
@@ -177,6 +236,8 @@ def deploy_cli_step(profile: str, data: HandsData, models: Path, tables: Path,
             print(f"deployed {f}: {r['cid']} ({r['source']}), {r['train']['epochs']} epochs of "
                   f"{r['n_train_windows']} windows"
                   + (f" (weights averaged over the last {avg})" if avg else "")
+                  + (f" on the frozen conv layers of {r['features_from']['cid']}"
+                     if r.get("features_from") else "")
                   + ", augmentation "
                   f"{'on' if r['augment'] else 'off'}, {r['seconds']:.0f} s")
 
