@@ -117,13 +117,14 @@ def _cv_job(args: tuple) -> dict[str, dict[str, Any]]:
     (``DISTANCE_BINS``)."""
     profile, data, selected, seed, fold = args
     trained = train_recipes(profile, data, selected, seed, protocol="episode", fold=fold,
-                            threads={f: 1 for f in selected})
+                            threads=1)
+    change_distance = label_change_distance(data.index)
     out = {}
     for fam, (model, rec) in trained.items():
-        _, test = cell_sets(data, "episode", fold, selected[fam].n, 15)
+        _, test = cell_sets(data, "episode", fold, model.config.n, 15)
         wrong = (predict_proba(model, test) > 0.5) != test.labels.astype(bool)
         # a window's last row is its labelled frame
-        dist = np.minimum(label_change_distance(data.index)[test.rows[:, -1]], 3)
+        dist = np.minimum(change_distance[test.rows[:, -1]], 3)
         out[fam] = {"accuracy": rec["metrics"]["accuracy"],
                     "frames": [int((dist == k).sum()) for k in range(4)],
                     "errors": [int((wrong & (dist == k)).sum()) for k in range(4)],
@@ -148,7 +149,7 @@ def deployed_cv(profile: str, models: Path, hands: Path) -> dict[str, dict[str, 
         folds = list(pool.map(_cv_job, [(profile, data, selected, seed, fold)
                                         for fold in (0, 1)]))
     out: dict[str, dict[str, Any]] = {}
-    for f in selected:
+    for f in folds[0]:  # the families train_recipes trained
         mine = [fold[f] for fold in folds]
         out[f] = {"accuracy": float(np.mean([j["accuracy"] for j in mine])),
                   "by_label_distance": {

@@ -160,20 +160,21 @@ def train_deployed(cfg: ModelConfig, train: TrainConfig, aug: AugmentConfig | No
 
 def train_recipes(profile: str, data: HandsData, selected: dict[str, ModelConfig | None],
                   seed: int, protocol: str = "all", fold: int = 0,
-                  threads: dict[str, int] | None = None
+                  threads: int | None = None
                   ) -> dict[str, tuple[torch.nn.Module, dict[str, Any]]]:
     """Train every family of ``classifier.deploy`` (on everything, or one CV fold), one after
     the other -> {family: (model, record)}.
 
-    threads: torch threads per family (default :data:`TRAIN_THREADS`). The one-thread family
-    goes first (the grid command renders the generalisation sets on the other core meanwhile,
-    ``generalise.rendering_in_background``) unless it starts from the other's features.
+    threads: torch threads of every family (default each family's :data:`TRAIN_THREADS`). The
+    family with fewer threads goes first (the grid command renders the generalisation sets on
+    the other core meanwhile, ``generalise.rendering_in_background``) unless it starts from
+    the other's features.
     """
     section = deploy_section(profile) or {}
     fams = [f for f in ("cnn", "lrcn") if f in section]
-    threads = dict(TRAIN_THREADS if threads is None else threads)
+    counts = {f: TRAIN_THREADS[f] if threads is None else threads for f in fams}
     sources = {f: features_source(section, f) for f in fams}
-    fams.sort(key=lambda f: (sources[f] is not None, threads[f]))
+    fams.sort(key=lambda f: (sources[f] is not None, counts[f]))
     plan = {}
     for f in fams:  # every configuration resolved and checked before anything trains
         cfg, train, source = resolve(section, f, selected.get(f))
@@ -187,7 +188,7 @@ def train_recipes(profile: str, data: HandsData, selected: dict[str, ModelConfig
             cfg, train, source = plan[f]
             src = sources[f]
             model, rec = train_deployed(cfg, train, family_augment(profile, f), data, seed,
-                                        protocol, fold, threads=threads[f],
+                                        protocol, fold, threads=counts[f],
                                         features=out[src][0].features if src else None)
             rec["source"] = source
             if src is not None:
