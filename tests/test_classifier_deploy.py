@@ -128,3 +128,29 @@ def test_features_from_a_family_that_starts_from_features_is_refused():
     section = {"cnn": {"features_from": "lrcn"}, "lrcn": {"features_from": "cnn"}}
     with pytest.raises(UserError, match="trained from scratch"):
         features_source(section, "lrcn")
+
+
+def test_deployed_models_trained_beside_the_grid_equal_those_trained_after_it(tmp_path):
+    """The grid trains the two-thread CNN before its cells and the LRCN as a task of its
+    Dask cluster: the same weights and records as training both in this process."""
+    from distributed import Client
+
+    from pipeline.classify.background import BesideTheGrid
+
+    hands = load_hands(make_hands(tmp_path / "hands", people=3, frames=40))
+    prof = str(tiny_profile(tmp_path / "tiny.json", deploy=FROZEN))
+    here = train_recipes(prof, hands, {}, seed=0)
+    with Client(processes=False, n_workers=2, threads_per_worker=1,
+                dashboard_address=None) as client:
+        beside = BesideTheGrid(client, prof, hands, seed=0)
+        assert set(beside._futures) == {"lrcn"}  # the CNN trained here, on two threads
+        got = beside.recipes({})
+    assert list(got) == list(here) == ["cnn", "lrcn"]
+    for fam, (model, rec) in here.items():
+        got_model, got_rec = got[fam]
+        for k, v in model.state_dict().items():
+            assert torch.equal(v, got_model.state_dict()[k]), (fam, k)
+        assert got_rec["train_loss"] == rec["train_loss"]
+        assert got_rec["threads"] == rec["threads"]
+        assert got_rec.get("features_from") == rec.get("features_from")
+    assert BesideTheGrid(None, prof, hands, seed=0, deploy=False).recipes({}) == {}

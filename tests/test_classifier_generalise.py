@@ -82,37 +82,35 @@ def test_per_person_thresholds_score_each_person_as_alone():
     assert together["people"][0]["accuracy"] == 100.0
 
 
-def test_background_rendering_gives_the_sets_rendered_in_place(tmp_path):
-    """The grid renders the protocol's people while the deployed models train: the same
-    banks as rendering them afterwards, in the same order."""
+def test_rendering_on_a_dask_cluster_gives_the_sets_rendered_in_place(tmp_path):
+    """The grid renders the protocol's people as tasks of its cluster, beside its cells:
+    the same banks as rendering them in this process, in the same order."""
     import dataclasses
     import json
     from pathlib import Path
 
-    from pipeline.classify.generalise import (
-        protocol_settings,
-        render_sets,
-        rendering_in_background,
-    )
+    from distributed import Client
+
+    from pipeline.classify.generalise import protocol_settings, render_sets, submit_rendering
 
     root = Path(__file__).resolve().parents[1]
     prof = json.loads((root / "pipeline" / "profiles" / "quick.json").read_text())
     prof["classifier"]["generalisation"] = {"people": 2, "frames": 12, "sensor_people": 1,
                                             "sensor_frames": 8, "sensors": ["kinect_v1"],
-                                            "jobs": 2}
+                                            "jobs": 1}
     path = tmp_path / "tiny.json"
     path.write_text(json.dumps(prof))
     cfg, tcfg, seed = protocol_settings(str(path))
     want = render_sets(cfg, seed, tcfg.crop)
-    with rendering_in_background(str(path)) as sets:
-        got = sets()
+    with Client(processes=False, n_workers=2, threads_per_worker=1,
+                dashboard_address=None) as client:
+        got = submit_rendering(client, str(path))()
+        del prof["classifier"]["generalisation"]
+        path.write_text(json.dumps(prof))
+        assert submit_rendering(client, str(path))() is None
     assert list(got) == list(want) == [cfg.train_sensor, "kinect_v1"]
     for sensor, (ids, banks) in want.items():
         assert got[sensor][0] == ids
         for a, b in zip(got[sensor][1], banks, strict=True):
             for f in dataclasses.fields(a):
                 assert np.array_equal(getattr(a, f.name), getattr(b, f.name)), f.name
-    del prof["classifier"]["generalisation"]
-    path.write_text(json.dumps(prof))
-    with rendering_in_background(str(path)) as sets:
-        assert sets() is None

@@ -7,6 +7,7 @@ import dataclasses
 import os
 import sys
 from pathlib import Path
+from typing import Any
 
 from pipeline.classify.grid import (
     FAMILIES,
@@ -107,6 +108,15 @@ def check_folds(prof, index):
     return prof
 
 
+def _print_protocols(summary: dict[str, Any], families: tuple[str, ...]) -> None:
+    for p, entry in summary["protocols"].items():
+        parts = [f"{f} {entry[f]['accuracy']:.2f}%" for f in families if entry.get(f)]
+        parts.append(f"baseline {entry['baseline']['accuracy']:.2f}%")
+        if entry.get("sdk_hand_state"):
+            parts.append(f"Kinect SDK hand state {entry['sdk_hand_state']['accuracy']:.2f}%")
+        print(f"{p}: " + ", ".join(parts))
+
+
 def run(args: argparse.Namespace) -> int:
     prof = load_classifier_profile(args.profile)
     if args.amp:
@@ -140,32 +150,29 @@ def run(args: argparse.Namespace) -> int:
     data = load_hands(args.hands)
     prof = check_folds(prof, data.index)
     work = args.work or Path("dataset/derived/grid") / Path(prof.name).stem
+    full = set(families) == set(prof.grids) and not configs
     with dask_client(args.scheduler, args.workers, args.connect_timeout) as client:
+        from pipeline.classify.background import BesideTheGrid
+
+        # the deployed models train and the unseen people render on the grid's workers
+        # beside its cells (submitted first, they run first and last respectively)
+        beside = BesideTheGrid(client, args.profile, data, prof.seed,
+                               deploy=not args.paper_exact) if full else None
         summary = run_study(prof, families, data, work, args.tables, args.models, client,
                             configs=configs, discard_stale=args.discard_stale,
                             progress=not args.no_progress, search=args.search,
                             device=args.device, threads=args.threads)
-    if summary is None:
-        print(f"partial search: records in {work}; tables not written")
-        return 0
-    for p, entry in summary["protocols"].items():
-        parts = [f"{f} {entry[f]['accuracy']:.2f}%" for f in families if entry.get(f)]
-        parts.append(f"baseline {entry['baseline']['accuracy']:.2f}%")
-        if entry.get("sdk_hand_state"):
-            parts.append(f"Kinect SDK hand state {entry['sdk_hand_state']['accuracy']:.2f}%")
-        print(f"{p}: " + ", ".join(parts))
-    if set(families) == set(prof.grids):
-        from pipeline.classify.deployed import deploy_cli_step, generalisation_cli_step
-        from pipeline.classify.generalise import rendering_in_background
+        if summary is None:
+            print(f"partial search: records in {work}; tables not written")
+            return 0
+        _print_protocols(summary, families)
+        if beside is not None:
+            from pipeline.classify.deployed import deploy_cli_step, generalisation_cli_step
 
-        if args.paper_exact:
-            generalisation_cli_step(args.profile, data, args.models, args.tables)
-        else:
-            # the unseen people render while the deployed models train: the LRCN trains on
-            # one thread, so the second core would idle (the same banks as rendered after)
-            with rendering_in_background(args.profile) as sets:
+            if not args.paper_exact:
                 deploy_cli_step(args.profile, data, args.models, args.tables, summary,
-                                prof.seed)
-                generalisation_cli_step(args.profile, data, args.models, args.tables, sets())
+                                prof.seed, beside.recipes)
+            generalisation_cli_step(args.profile, data, args.models, args.tables,
+                                    beside.sets())
     print(f"tables in {args.tables}, models in {args.models}")
     return 0

@@ -6,10 +6,11 @@ gripper obeys, so they are trained afterwards with the profile's ``classifier.de
 section: a configuration per family (``"selected"`` = the grid's best by the paper's
 protocol, ``"paper"`` = the paper's best of Tables 1-2, or an explicit configuration), a
 number of epochs over **all** valid labelled windows, and the training augmentation of
-:mod:`pipeline.classify.augment`. The two families train one after the other: the paper's
-CNN with two torch threads (it costs about four times the LRCN, so side by side in two
-one-thread processes the second core idled for most of the step), the LRCN with one, the
-only count that gave it the same weights on every run (:data:`TRAIN_THREADS`).
+:mod:`pipeline.classify.augment`. Each family trains with its own number of torch threads,
+the count that gives it the same weights on every run (:data:`TRAIN_THREADS`): the paper's
+CNN two, the LRCN one. The grid command trains a two-thread family on every core before
+its cells start and a one-thread family as a task of its Dask cluster beside them
+(:mod:`pipeline.classify.background`), so no core idles while a model trains.
 
 A family may start from another's trained conv layers and keep them frozen
 (``classifier.deploy.<family>.features_from``): the quick LRCN learns only its LSTM and output
@@ -22,6 +23,8 @@ final models trained exactly as the paper's method (no augmentation).
 from __future__ import annotations
 
 import time
+import uuid
+from collections.abc import Callable
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any, Final
@@ -158,58 +161,121 @@ def train_deployed(cfg: ModelConfig, train: TrainConfig, aug: AugmentConfig | No
     return model, rec
 
 
+#: one family's step of the plan: (family, configuration, training settings, where the
+#: configuration came from, the family whose frozen conv layers it starts from or None)
+Step = tuple[str, ModelConfig, TrainConfig, str, str | None]
+
+
+def needs_grid(profile: str) -> bool:
+    """Whether a family's deployed configuration is the grid's selection (``"selected"``),
+    so that it can train only after the grid."""
+    section = deploy_section(profile) or {}
+    return any((section.get(f) or {}).get("config", "selected") == "selected"
+               for f in ("cnn", "lrcn") if f in section)
+
+
+def recipe_plan(profile: str, selected: dict[str, ModelConfig | None]) -> list[Step]:
+    """The families of ``classifier.deploy`` in training order (a family after the one whose
+    features it starts from), every configuration resolved and checked before anything
+    trains."""
+    section = deploy_section(profile) or {}
+    fams = [f for f in ("cnn", "lrcn") if f in section]
+    sources = {f: features_source(section, f) for f in fams}
+    fams.sort(key=lambda f: sources[f] is not None)
+    plan: dict[str, Step] = {}
+    for f in fams:
+        cfg, train, origin = resolve(section, f, selected.get(f))
+        if sources[f] is not None:
+            check_features(f, cfg, sources[f], plan[sources[f]][1])
+        plan[f] = (f, cfg, train, origin, sources[f])
+    return list(plan.values())
+
+
+def train_step(profile: str, step: Step, data: HandsData, seed: int, protocol: str = "all",
+               fold: int = 0, threads: int | None = None,
+               source: tuple[torch.nn.Module, dict[str, Any]] | None = None
+               ) -> tuple[torch.nn.Module, dict[str, Any]]:
+    """Train one family of the plan -> (model, record); ``source``: the (model, record) of
+    the family it starts from (its conv layers are copied, frozen). threads: torch threads
+    (default the family's :data:`TRAIN_THREADS`)."""
+    family, cfg, train, origin, src = step
+    threads = TRAIN_THREADS[family] if threads is None else threads
+    if (src is None) != (source is None):
+        raise ValueError(f"{family}: features_from {src!r} needs its trained source")
+    before = torch.get_num_threads()
+    try:
+        model, rec = train_deployed(cfg, train, family_augment(profile, family), data, seed,
+                                    protocol, fold, threads=threads,
+                                    features=source[0].features if source else None)
+    finally:
+        torch.set_num_threads(before)
+    rec["source"] = origin
+    if source is not None:
+        rec["features_from"] = {"family": src, "cid": source[1]["cid"]}
+    return model, rec
+
+
 def train_recipes(profile: str, data: HandsData, selected: dict[str, ModelConfig | None],
                   seed: int, protocol: str = "all", fold: int = 0,
                   threads: int | None = None
                   ) -> dict[str, tuple[torch.nn.Module, dict[str, Any]]]:
-    """Train every family of ``classifier.deploy`` (on everything, or one CV fold), one after
-    the other -> {family: (model, record)}.
+    """Train every family of ``classifier.deploy`` (on everything, or one CV fold) in this
+    process, one after the other -> {family: (model, record)} in training order.
 
-    threads: torch threads of every family (default each family's :data:`TRAIN_THREADS`). The
-    family with fewer threads goes first (the grid command renders the generalisation sets on
-    the other core meanwhile, ``generalise.rendering_in_background``) unless it starts from
-    the other's features.
-    """
-    section = deploy_section(profile) or {}
-    fams = [f for f in ("cnn", "lrcn") if f in section]
-    counts = {f: TRAIN_THREADS[f] if threads is None else threads for f in fams}
-    sources = {f: features_source(section, f) for f in fams}
-    fams.sort(key=lambda f: (sources[f] is not None, counts[f]))
-    plan = {}
-    for f in fams:  # every configuration resolved and checked before anything trains
-        cfg, train, source = resolve(section, f, selected.get(f))
-        plan[f] = (cfg, train, source)
-        if sources[f] is not None:
-            check_features(f, cfg, sources[f], plan[sources[f]][0])
-    before = torch.get_num_threads()
+    threads: torch threads of every family (default each family's :data:`TRAIN_THREADS`)."""
     out: dict[str, tuple[torch.nn.Module, dict[str, Any]]] = {}
-    try:
-        for f in fams:
-            cfg, train, source = plan[f]
-            src = sources[f]
-            model, rec = train_deployed(cfg, train, family_augment(profile, f), data, seed,
-                                        protocol, fold, threads=counts[f],
-                                        features=out[src][0].features if src else None)
-            rec["source"] = source
-            if src is not None:
-                rec["features_from"] = {"family": src, "cid": out[src][1]["cid"]}
-            out[f] = (model, rec)
-    finally:
-        torch.set_num_threads(before)
+    for step in recipe_plan(profile, selected):
+        out[step[0]] = train_step(profile, step, data, seed, protocol, fold, threads,
+                                  out.get(step[4]) if step[4] else None)
     return out
 
 
+def submit_recipes(client: Any, profile: str, data: Any, seed: int,
+                   selected: dict[str, ModelConfig | None],
+                   trained: dict[str, tuple[torch.nn.Module, dict[str, Any]]] | None = None
+                   ) -> dict[str, Any]:
+    """The training of every family not in ``trained`` as one task of ``client`` (a
+    ``distributed.Client``) -> {family: future of (model, record)}. ``data``: the hands, or
+    their scattered future.
+
+    The tasks go ahead of everything queued (the longest tasks first, so that the last
+    ones to finish are short grid cells); a family that starts from another's features
+    gets the trained source, or waits for its task.
+    """
+    trained = trained or {}
+    futures: dict[str, Any] = {}
+    for step in recipe_plan(profile, selected):
+        if step[0] in trained:
+            continue
+        src = None
+        if step[4] is not None:
+            src = trained[step[4]] if step[4] in trained else futures[step[4]]
+        futures[step[0]] = client.submit(train_step, profile, step, data, seed,
+                                          source=src, pure=False,
+                                          priority=FIRST_PRIORITY,
+                                          key=f"deploy-{step[0]}-{uuid.uuid4().hex}")
+    return futures
+
+
+#: Dask priority of the deployed trainings: above every grid cell (a cell's is its cost in
+#: thousands of multiply-accumulates per window, :func:`pipeline.classify.search._cost`)
+FIRST_PRIORITY: Final[int] = 2**40
+
+
 def deploy_models(profile: str, data: HandsData, models: Path,
-                  selected: dict[str, ModelConfig | None], seed: int) -> dict[str, Any]:
-    """Train and save the deployed model of every family in ``classifier.deploy``
-    (:func:`train_recipes`, each family with its :data:`TRAIN_THREADS` torch threads: the
-    same weights on every run).
+                  selected: dict[str, ModelConfig | None], seed: int,
+                  trained: dict[str, tuple[torch.nn.Module, dict[str, Any]]] | None = None
+                  ) -> dict[str, Any]:
+    """Save the deployed model of every family in ``classifier.deploy``: ``trained`` (the
+    result of :func:`train_recipes` or of :func:`submit_recipes`' futures), or trained
+    here by :func:`train_recipes`.
 
     Returns {family: record} (also stored in each model's JSON under ``"deploy"``).
     """
     if not deploy_section(profile):
         return {}
-    trained = train_recipes(profile, data, selected, seed)
+    if trained is None:
+        trained = train_recipes(profile, data, selected, seed)
     out = {}
     code = code_hash()
     for f, (model, rec) in sorted(trained.items()):
@@ -221,13 +287,19 @@ def deploy_models(profile: str, data: HandsData, models: Path,
 
 
 def deploy_cli_step(profile: str, data: HandsData, models: Path, tables: Path,
-                    summary: dict[str, Any], seed: int) -> None:
-    """After the grid: train the deployed models, write ``<tables>/deployed_models.json``."""
+                    summary: dict[str, Any], seed: int,
+                    recipes: Callable[[dict[str, ModelConfig | None]], Any] | None = None
+                    ) -> None:
+    """After the grid: save the deployed models, write ``<tables>/deployed_models.json``.
+
+    recipes: selection -> trained models (``background.BesideTheGrid.recipes``, which may
+    have trained them beside the grid); None trains them here."""
     from pipeline.atomic import write_json
 
     selected = {f: config_from_dict({k: v for k, v in d.items() if k != "cid"})
                 for f, d in summary["selected"].items() if d}
-    recs = deploy_models(profile, data, models, selected, seed)
+    trained = recipes(selected) if recipes is not None else None
+    recs = deploy_models(profile, data, models, selected, seed, trained)
     # a declared output of the grid: written on every run, empty when nothing was deployed
     write_json(tables / "deployed_models.json", {"profile": profile, "dataset_hash": data.hash,
                                                  "models": recs or {}})

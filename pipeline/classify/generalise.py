@@ -24,9 +24,8 @@ crops). Outputs: ``<tables>/generalisation.json`` and ``.csv`` (one row per mode
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
-from contextlib import contextmanager
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any, Final
@@ -214,26 +213,20 @@ def render_sets(cfg: GeneralisationConfig, sim_seed: int, crop: Any) -> dict[str
     return _collect(keys, banks)
 
 
-@contextmanager
-def rendering_in_background(profile: str) -> Iterator[Callable[[], dict[str, Any] | None]]:
-    """Render the protocol's sets (:func:`render_sets`) in one background process while
-    the caller works; yields ``sets()``, which waits for them (None: the profile has no
-    ``classifier.generalisation``). For the grid command: the deployed LRCN trains on one
-    torch thread, so the second core renders meanwhile. The banks are the same as
-    :func:`render_sets` gives (each is seeded by its participant, not by its process)."""
+def submit_rendering(client: Any, profile: str) -> Callable[[], dict[str, Any] | None]:
+    """Render the protocol's sets (:func:`render_sets`) as tasks of ``client`` (a
+    ``distributed.Client``) behind everything queued before or after them; returns
+    ``sets()``, which waits for them (None: the profile has no ``classifier.generalisation``).
+    The banks are the same as :func:`render_sets` gives (each is seeded by its participant,
+    not by its process)."""
     from pipeline.profiles import profile_section
 
     if profile_section(profile, "classifier").get("generalisation") is None:
-        yield lambda: None
-        return
+        return lambda: None
     cfg, tcfg, sim_seed = protocol_settings(profile)
     tasks, keys = _render_tasks(cfg, sim_seed, tcfg.crop)
-    pool = ProcessPoolExecutor(max_workers=1)
-    try:
-        futures = [pool.submit(_render, t) for t in tasks]
-        yield lambda: _collect(keys, [f.result() for f in futures])
-    finally:  # after an error in the caller, the banks not yet started are not rendered
-        pool.shutdown(wait=True, cancel_futures=True)
+    futures = [client.submit(_render, t, pure=False, priority=-1) for t in tasks]
+    return lambda: _collect(keys, client.gather(futures))
 
 
 # ----------------------------------------------------------------------------- protocol

@@ -1,0 +1,96 @@
+"""The grid command's work that does not wait for the grid: the deployed models and the
+generalisation protocol's rendered people, beside the grid's cells.
+
+The grid's workers have one thread each. So that no core idles while a model trains:
+
+- a deployed family that trains with several threads (:data:`deployed.TRAIN_THREADS`: the
+  paper's CNN) trains in this process on every core before the cells start, when it needs
+  neither the grid's selection nor another family's features;
+- the other deployed families train as tasks of the grid's cluster ahead of its cells
+  (:func:`deployed.submit_recipes`; a family whose configuration is the grid's selection
+  after the grid);
+- the renderings go behind everything queued (:func:`generalise.submit_rendering`): only
+  the protocol, after the deployed models, needs them, and they fill the moments when the
+  last cells of a phase leave a worker free.
+
+Without a cluster (``--scheduler inline``) everything runs in this process after the grid,
+one after the other. The results are the same either way: every training and rendering is
+seeded by its own inputs, never by its worker or its order, and trains with its family's
+thread count.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+
+from pipeline.classify.data import HandsData
+from pipeline.classify.deployed import (
+    TRAIN_THREADS,
+    deploy_section,
+    needs_grid,
+    recipe_plan,
+    submit_recipes,
+    train_recipes,
+    train_step,
+)
+from pipeline.classify.generalise import submit_rendering
+from pipeline.classify.models import ModelConfig
+
+Trained = dict[str, tuple[torch.nn.Module, dict[str, Any]]]
+
+
+class BesideTheGrid:
+    """Starts the work at construction (before the grid); :meth:`recipes` and :meth:`sets`
+    wait for it.
+
+    client: the grid's ``distributed.Client``, or None (inline: nothing starts early).
+    deploy: whether the deployed models train at all (false with ``--paper-exact``).
+    """
+
+    def __init__(self, client: Any, profile: str, data: HandsData, seed: int,
+                 deploy: bool = True) -> None:
+        self._client, self._profile, self._data, self._seed = client, profile, data, seed
+        self._deploy = deploy and bool(deploy_section(profile))
+        self._trained: Trained = {}
+        self._futures: dict[str, Any] | None = None
+        self._sets = None
+        if client is None:
+            return
+        early = self._deploy and not needs_grid(profile)
+        if early:
+            for step in recipe_plan(profile, {}):
+                if TRAIN_THREADS[step[0]] > 1 and step[4] is None:
+                    self._trained[step[0]] = train_step(profile, step, data, seed)
+        self._remote = client.scatter(data, hash=False)
+        if early:
+            self._futures = submit_recipes(client, profile, self._remote, seed, {},
+                                           self._trained)
+        self._sets = submit_rendering(client, profile)
+
+    def recipes(self, selected: dict[str, ModelConfig | None]) -> Trained:
+        """{family: (model, record)} of every deployed family in training order ({} when
+        not deploying); ``selected``: the grid's choice, for the families whose
+        configuration it is."""
+        if not self._deploy:
+            return {}
+        if self._client is None:
+            return train_recipes(self._profile, self._data, selected, self._seed)
+        futures = self._futures
+        if futures is None:  # configurations of the grid's selection: trained now
+            plan = recipe_plan(self._profile, selected)
+            for step in plan:
+                if TRAIN_THREADS[step[0]] > 1 and step[4] is None:
+                    self._trained[step[0]] = train_step(self._profile, step, self._data,
+                                                        self._seed)
+            futures = submit_recipes(self._client, self._profile, self._remote, self._seed,
+                                     selected, self._trained)
+        done = dict(zip(futures, self._client.gather(list(futures.values())), strict=True))
+        order = [step[0] for step in recipe_plan(self._profile, selected)]
+        return {f: self._trained[f] if f in self._trained else done[f] for f in order}
+
+    def sets(self) -> dict[str, Any] | None:
+        """The protocol's rendered sets, or None (inline, or no protocol: the generalisation
+        step renders them itself or skips)."""
+        return None if self._sets is None else self._sets()
