@@ -116,7 +116,8 @@ def _cv_job(args: tuple) -> dict[str, dict[str, Any]]:
     accuracy, and its test frames and errors by distance to the nearest label change
     (``DISTANCE_BINS``)."""
     profile, data, selected, seed, fold = args
-    trained = train_recipes(profile, data, selected, seed, protocol="episode", fold=fold)
+    trained = train_recipes(profile, data, selected, seed, protocol="episode", fold=fold,
+                            threads=1)
     change_distance = label_change_distance(data.index)
     out = {}
     for fam, (model, rec) in trained.items():
