@@ -30,8 +30,10 @@ def run(tmp_path_factory):
     hands = make_hands(base / "hands", people=3, frames=40)
     prof = tiny_profile(base / "tiny.json", deploy=DEPLOY, augment=AUGMENT)
     out = {}
-    for mode, extra in (("deployed", []), ("exact", ["--paper-exact"])):
-        argv = ["grid", "--profile", str(prof), "--hands", str(hands), "--scheduler", "inline",
+    for mode, extra in (("deployed", ["--scheduler", "inline"]),
+                        ("exact", ["--scheduler", "inline", "--paper-exact"]),
+                        ("cluster", ["--scheduler", "local", "--workers", "2"])):
+        argv = ["grid", "--profile", str(prof), "--hands", str(hands),
                 "--work", str(base / mode / "work"), "--tables", str(base / mode / "tables"),
                 "--models", str(base / mode / "models"), "--no-progress", *extra]
         assert run_commands("python -m pipeline", "", {"grid": "pipeline.classify.cli"},
@@ -59,6 +61,23 @@ def test_deployed_models_are_trained_on_every_window_with_augmentation(run):
     load_model(run["deployed"] / "models" / "lrcn.safetensors")
     # the thread counts that give the same weights on every run (TRAIN_THREADS)
     assert (rec["threads"], lrcn["deploy"]["threads"]) == (2, 1)
+
+
+def test_a_dask_cluster_deploys_the_models_that_inline_scheduling_deploys(run):
+    """On a cluster the deployed models train beside the grid's cells (the LRCN's
+    configuration here is the grid's selection, so it trains after the grid as a task):
+    the same weights as training them after the grid in this process. (That the cluster's
+    renderings equal those made here: test_classifier_generalise.)"""
+    for fam in ("cnn", "lrcn"):
+        got_model = load_model(run["cluster"] / "models" / f"{fam}.safetensors")
+        want_model = load_model(run["deployed"] / "models" / f"{fam}.safetensors")
+        for k, v in want_model.state_dict().items():
+            assert torch.equal(v, got_model.state_dict()[k]), (fam, k)
+        got = read_meta(run["cluster"] / "models" / f"{fam}.json")["deploy"]
+        want = read_meta(run["deployed"] / "models" / f"{fam}.json")["deploy"]
+        assert got["train_loss"] == want["train_loss"] and got["cid"] == want["cid"]
+    assert json.loads((run["cluster"] / "tables" / "deployed_models.json").read_text()) \
+        .keys() == {"profile", "dataset_hash", "models"}
 
 
 def test_paper_exact_keeps_the_tables(run):
