@@ -60,14 +60,20 @@ class BesideTheGrid:
             return
         early = self._deploy and not needs_grid(profile)
         if early:
-            for step in recipe_plan(profile, {}):
-                if TRAIN_THREADS[step[0]] > 1 and step[4] is None:
-                    self._trained[step[0]] = train_step(profile, step, data, seed)
+            self._train_multithreaded_here({})
         self._remote = client.scatter(data, hash=False)
         if early:
             self._futures = submit_recipes(client, profile, self._remote, seed, {},
                                            self._trained)
         self._sets = submit_rendering(client, profile)
+
+    def _train_multithreaded_here(self, selected: dict[str, ModelConfig | None]) -> None:
+        """Train the families of several threads that start from scratch, in this process
+        (the cluster's one-thread workers would leave their other threads' cores idle)."""
+        for step in recipe_plan(self._profile, selected):
+            if TRAIN_THREADS[step[0]] > 1 and step[4] is None:
+                self._trained[step[0]] = train_step(self._profile, step, self._data,
+                                                    self._seed)
 
     def recipes(self, selected: dict[str, ModelConfig | None]) -> Trained:
         """{family: (model, record)} of every deployed family in training order ({} when
@@ -79,11 +85,7 @@ class BesideTheGrid:
             return train_recipes(self._profile, self._data, selected, self._seed)
         futures = self._futures
         if futures is None:  # configurations of the grid's selection: trained now
-            plan = recipe_plan(self._profile, selected)
-            for step in plan:
-                if TRAIN_THREADS[step[0]] > 1 and step[4] is None:
-                    self._trained[step[0]] = train_step(self._profile, step, self._data,
-                                                        self._seed)
+            self._train_multithreaded_here(selected)
             futures = submit_recipes(self._client, self._profile, self._remote, self._seed,
                                      selected, self._trained)
         done = dict(zip(futures, self._client.gather(list(futures.values())), strict=True))

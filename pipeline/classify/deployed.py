@@ -230,6 +230,11 @@ def train_recipes(profile: str, data: HandsData, selected: dict[str, ModelConfig
     return out
 
 
+#: Dask priority of the deployed trainings: above every grid cell (a cell's is its cost in
+#: thousands of multiply-accumulates per window, :func:`pipeline.classify.search._cost`)
+FIRST_PRIORITY: Final[int] = 2**40
+
+
 def submit_recipes(client: Any, profile: str, data: Any, seed: int,
                    selected: dict[str, ModelConfig | None],
                    trained: dict[str, tuple[torch.nn.Module, dict[str, Any]]] | None = None
@@ -255,11 +260,6 @@ def submit_recipes(client: Any, profile: str, data: Any, seed: int,
                                           priority=FIRST_PRIORITY,
                                           key=f"deploy-{step[0]}-{uuid.uuid4().hex}")
     return futures
-
-
-#: Dask priority of the deployed trainings: above every grid cell (a cell's is its cost in
-#: thousands of multiply-accumulates per window, :func:`pipeline.classify.search._cost`)
-FIRST_PRIORITY: Final[int] = 2**40
 
 
 def deploy_models(profile: str, data: HandsData, models: Path,
