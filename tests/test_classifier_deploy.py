@@ -149,20 +149,25 @@ def test_features_from_a_family_that_starts_from_features_is_refused():
         features_source(section, "lrcn")
 
 
-def test_deployed_models_trained_beside_the_grid_equal_those_trained_after_it(tmp_path):
+@pytest.mark.parametrize("remote", [False, True])
+def test_deployed_models_trained_beside_the_grid_equal_those_trained_after_it(tmp_path,
+                                                                               remote):
     """The grid trains the two-thread CNN before its cells and the LRCN as a task of its
-    Dask cluster: the same weights and records as training both in this process."""
-    from distributed import Client
+    local Dask cluster (on a remote one, both as tasks): the same weights and records as
+    training both in this process."""
+    from distributed import Client, LocalCluster
 
     from pipeline.classify.background import BesideTheGrid
 
     hands = load_hands(make_hands(tmp_path / "hands", people=3, frames=40))
     prof = str(tiny_profile(tmp_path / "tiny.json", deploy=FROZEN))
     here = train_recipes(prof, hands, {}, seed=0)
-    with Client(processes=False, n_workers=2, threads_per_worker=1,
-                dashboard_address=None) as client:
+    with LocalCluster(processes=False, n_workers=2, threads_per_worker=1,
+                      dashboard_address=None) as cluster, \
+            Client(cluster.scheduler_address if remote else cluster) as client:
         beside = BesideTheGrid(client, prof, hands, seed=0)
-        assert set(beside._futures) == {"lrcn"}  # the CNN trained here, on two threads
+        # the CNN trained here, on two threads, unless the cluster is another machine's
+        assert set(beside._futures) == ({"cnn", "lrcn"} if remote else {"lrcn"})
         got = beside.recipes({})
     assert list(got) == list(here) == ["cnn", "lrcn"]
     for fam, (model, rec) in here.items():

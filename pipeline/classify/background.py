@@ -5,7 +5,8 @@ The grid's workers have one thread each. So that no core idles while a model tra
 
 - a deployed family that trains with several threads (:data:`deployed.TRAIN_THREADS`: the
   paper's CNN) trains in this process on every core before the cells start, when it needs
-  neither the grid's selection nor another family's features;
+  neither the grid's selection nor another family's features and the cluster is a local
+  one (on a remote cluster it is a task like the others);
 - the other deployed families train as tasks of the grid's cluster ahead of its cells
   (:func:`deployed.submit_recipes`; a family whose configuration is the grid's selection
   after the grid);
@@ -68,8 +69,12 @@ class BesideTheGrid:
         self._sets = submit_rendering(client, profile)
 
     def _train_multithreaded_here(self, selected: dict[str, ModelConfig | None]) -> None:
-        """Train the families of several threads that start from scratch, in this process
-        (the cluster's one-thread workers would leave their other threads' cores idle)."""
+        """Train the families of several threads that start from scratch in this process,
+        when the cluster is this machine's (as a task of a one-thread worker, such a
+        family's other threads would share a core with another worker). A remote cluster
+        trains them as tasks too, while this process only waits."""
+        if getattr(self._client, "cluster", None) is None:  # connected to a remote scheduler
+            return
         for step in recipe_plan(self._profile, selected):
             if TRAIN_THREADS[step[0]] > 1 and step[4] is None:
                 self._trained[step[0]] = train_step(self._profile, step, self._data,
