@@ -59,14 +59,19 @@ class BesideTheGrid:
         self._sets = None
         if client is None:
             return
-        early = self._deploy and not needs_grid(profile)
-        if early:
+        self._remote: Any = None
+        if self._deploy and not needs_grid(profile):
             self._train_multithreaded_here({})
-        self._remote = client.scatter(data, hash=False)
-        if early:
-            self._futures = submit_recipes(client, profile, self._remote, seed, {},
-                                           self._trained)
+            self._futures = self._submit({})
         self._sets = submit_rendering(client, profile)
+
+    def _submit(self, selected: dict[str, ModelConfig | None]) -> dict[str, Any]:
+        """The families not trained here, as tasks (the hands scattered once, when first
+        needed: a run that deploys nothing sends them nowhere)."""
+        if self._remote is None:
+            self._remote = self._client.scatter(self._data, hash=False)
+        return submit_recipes(self._client, self._profile, self._remote, self._seed,
+                              selected, self._trained)
 
     def _train_multithreaded_here(self, selected: dict[str, ModelConfig | None]) -> None:
         """Train the families of several threads that start from scratch in this process,
@@ -91,8 +96,7 @@ class BesideTheGrid:
         futures = self._futures
         if futures is None:  # configurations of the grid's selection: trained now
             self._train_multithreaded_here(selected)
-            futures = submit_recipes(self._client, self._profile, self._remote, self._seed,
-                                     selected, self._trained)
+            futures = self._submit(selected)
         done = dict(zip(futures, self._client.gather(list(futures.values())), strict=True))
         order = [step[0] for step in recipe_plan(self._profile, selected)]
         return {f: self._trained[f] if f in self._trained else done[f] for f in order}

@@ -151,9 +151,9 @@ def run(args: argparse.Namespace) -> int:
     prof = check_folds(prof, data.index)
     work = args.work or Path("dataset/derived/grid") / Path(prof.name).stem
     full = set(families) == set(prof.grids) and not configs
-    with dask_client(args.scheduler, args.workers, args.connect_timeout) as client:
-        from pipeline.classify.background import BesideTheGrid
+    from pipeline.classify.background import BesideTheGrid
 
+    with dask_client(args.scheduler, args.workers, args.connect_timeout) as client:
         # the deployed models train and the unseen people render on the grid's workers
         # beside its cells (submitted first, they run first and last respectively)
         beside = BesideTheGrid(client, args.profile, data, prof.seed,
