@@ -112,6 +112,33 @@ def test_cnn_reads_the_last_frame_only():
     torch.testing.assert_close(model(x), model(y))
 
 
+@pytest.mark.parametrize("channels_last", [False, True])
+def test_conv_features_equal_the_papers_conv_relu_pool_order(channels_last):
+    """The blocks pool before the ReLU (cheaper); values and gradients are exactly those of
+    the paper's conv -> ReLU -> 2x2 max-pool, binary crops and ties included."""
+    torch.manual_seed(3)
+    model = build_model(CNNConfig((5, 3), 6, (8, 0), (0.0, 0.0)))
+    convs = [m for m in model.features.blocks if isinstance(m, torch.nn.Conv2d)]
+    x = torch.rand(4, 1, 50, 50).round()
+    if channels_last:
+        model.to(memory_format=torch.channels_last)
+        x = x.contiguous(memory_format=torch.channels_last)
+
+    def paper(z):
+        for conv in convs:
+            z = torch.nn.functional.max_pool2d(torch.relu(conv(z)), 2)
+        return z.flatten(1)
+
+    ours = model.features(x)
+    ref = paper(x)
+    assert torch.equal(ours, ref)
+    g = torch.randn_like(ours)
+    grads = [torch.autograd.grad(out, [c.weight for c in convs] + [c.bias for c in convs], g,
+                                 retain_graph=True) for out in (ours, ref)]
+    for a, b in zip(*grads, strict=True):
+        assert torch.equal(a, b)
+
+
 def test_keras_lstm_equals_torch_lstm_with_one_bias():
     """Keras' single bias b equals torch's b_ih + b_hh; gate order i, f, g, o is shared."""
     torch.manual_seed(1)

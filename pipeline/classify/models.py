@@ -247,7 +247,13 @@ def window_macs(cfg: ModelConfig) -> int:
 
 
 class ConvFeatures(nn.Module):
-    """Conv blocks (valid conv → ReLU → 2×2 max-pool → dropout) and flatten: (B,1,50,50) → (B,f)."""
+    """Conv blocks (valid conv → ReLU → 2×2 max-pool → dropout) and flatten: (B,1,50,50) → (B,f).
+
+    The ReLU is applied after the pool: max-pool and ReLU commute (``max(relu(a), relu(b)) ==
+    relu(max(a, b))``, and the gradients reach the same inputs), so the function is the
+    paper's, while the ReLU and its backward pass touch a quarter of the values (one training
+    step of the quick grid's CNNs about 1.4x faster on one thread, docs/classifier.md).
+    """
 
     def __init__(self, kernels: tuple[int, ...], filters: int, p: float) -> None:
         super().__init__()
@@ -257,7 +263,7 @@ class ConvFeatures(nn.Module):
             conv = nn.Conv2d(cin, filters, k)
             nn.init.xavier_uniform_(conv.weight)
             nn.init.zeros_(conv.bias)
-            layers += [conv, nn.ReLU(), nn.MaxPool2d(2), nn.Dropout(p)]
+            layers += [conv, nn.MaxPool2d(2), nn.ReLU(), nn.Dropout(p)]
             cin = filters
         layers.append(nn.Flatten())
         self.blocks = nn.Sequential(*layers)
