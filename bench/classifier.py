@@ -15,6 +15,7 @@ the ingested dataset:
   frames (the paper profile's ``block``), ``train_windows_per_s_windowed`` (independent
   windows) and their ratio ``shared_over_windowed``; the CNN's frames per second;
 - CPU options, each against the default in the same run: ``channels_last_speedup_*``,
+  ``pool_relu_speedup_*`` (the conv blocks' ReLU after the pool over torch's usual order),
   ``compile_speedup_cnn``, ``eval_windows_per_s_chunk*``, ``grid_2x1_over_1x2`` (1 worker
   with 2 threads over 2 workers with 1 thread);
 - ``grid_speedup_2v1``: wall time of the same 8 grid cells on a LocalCluster of 1 worker
@@ -154,6 +155,38 @@ def channels_last_ratio(data, block: int) -> dict[str, float]:
                             data, c, b, windows=w, channels_last=True),
                          "nchw": lambda c=cfg, b=b, w=w: train_throughput(data, c, b, windows=w)})
         out[f"channels_last_speedup_{name}"] = r["cl"] / r["nchw"]
+    return out
+
+
+def _relu_first(cfg):
+    """A fresh model of ``cfg`` whose conv blocks run conv -> ReLU -> pool (torch's usual
+    order) instead of the project's conv -> pool -> ReLU (same weights at the same seed)."""
+    torch.manual_seed(0)
+    model = build_model(cfg)
+    seq = model.features.blocks
+    layers = list(seq)
+    for i in range(len(layers) - 1):
+        if isinstance(layers[i], torch.nn.MaxPool2d) and isinstance(layers[i + 1], torch.nn.ReLU):
+            layers[i], layers[i + 1] = layers[i + 1], layers[i]
+    for i, layer in enumerate(layers):
+        seq[i] = layer
+    return model
+
+
+def pool_relu_ratio(data) -> dict[str, float]:
+    """The conv blocks' ReLU after the pool over the ReLU before it (the same function),
+    training channels-last, same run: ``pool_relu_speedup_cnn`` (the paper's CNN) and
+    ``pool_relu_speedup_cnn_s16`` (the quick grid's ``F5-5 S16 P50-50``)."""
+    out = {}
+    for name, cfg in (("cnn", PAPER_CNN),
+                      ("cnn_s16", CNNConfig((5, 5), 16, (120, 80), (0.5, 0.5)))):
+        r = interleaved({
+            "pool_first": lambda c=cfg: train_throughput(data, c, windows=1024,
+                                                         channels_last=True),
+            "relu_first": lambda c=cfg: train_throughput(data, c, windows=1024,
+                                                         channels_last=True,
+                                                         model=_relu_first(c))})
+        out[f"pool_relu_speedup_{name}"] = r["pool_first"] / r["relu_first"]
     return out
 
 
@@ -434,6 +467,7 @@ def main() -> None:
                                   peak_gflops()))
     section({"train_frames_per_s_cnn": train_throughput(data, PAPER_CNN, windows=1024)})
     section(channels_last_ratio(data, block))
+    section(pool_relu_ratio(data))
     section(inference_batches(data))
     stream = streaming_vs_window(crops, args.repeats)
     row2 = streaming_vs_window(crops[:args.frames // 2], 1, PAPER_LRCN_ROW2)
