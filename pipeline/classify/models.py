@@ -251,8 +251,8 @@ class ConvFeatures(nn.Module):
 
     The ReLU is applied after the pool: max-pool and ReLU commute (``max(relu(a), relu(b)) ==
     relu(max(a, b))``, and the gradients reach the same inputs), so the function is the
-    paper's, while the ReLU and its backward pass touch a quarter of the values (one training
-    step of the quick grid's CNNs about 1.4x faster on one thread, docs/classifier.md).
+    paper's, while the ReLU and its backward pass touch a quarter of the values (training
+    1.04-1.09x as fast on one thread, ``bench/classifier.py`` ``pool_relu_speedup_*``).
     """
 
     def __init__(self, kernels: tuple[int, ...], filters: int, p: float) -> None:
