@@ -120,6 +120,7 @@ def test_conv_features_equal_the_papers_conv_relu_pool_order(channels_last):
     model = build_model(CNNConfig((5, 3), 6, (8, 0), (0.0, 0.0)))
     convs = [m for m in model.features.blocks if isinstance(m, torch.nn.Conv2d)]
     x = torch.rand(4, 1, 50, 50).round()
+    x[:, :, :, :20] = 0.0  # empty background: equal conv outputs, so the pool sees ties
     if channels_last:
         model.to(memory_format=torch.channels_last)
         x = x.contiguous(memory_format=torch.channels_last)

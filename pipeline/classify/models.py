@@ -247,7 +247,7 @@ def window_macs(cfg: ModelConfig) -> int:
 
 
 class ConvFeatures(nn.Module):
-    """Conv blocks (valid conv → ReLU → 2×2 max-pool → dropout) and flatten: (B,1,50,50) → (B,f).
+    """Conv blocks (valid conv → 2×2 max-pool → ReLU → dropout) and flatten: (B,1,50,50) → (B,f).
 
     The ReLU is applied after the pool: max-pool and ReLU commute (``max(relu(a), relu(b)) ==
     relu(max(a, b))``, and the gradients reach the same inputs), so the function is the
