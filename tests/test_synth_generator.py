@@ -121,3 +121,15 @@ def test_synth_cli_writes_the_generated_compression_and_the_same_frames(tmp_path
     other = read_episode(write_episode(tmp_path / "zstd" / path.name, ep, compression="zstd"))
     assert np.array_equal(ep.depth_mm, other.depth_mm)
     assert np.array_equal(ep.labels, other.labels)
+
+
+def test_open_hand_offset_is_cached_read_only_and_unchanged():
+    from pipeline.synth.body import DEFAULT_SHAPE, HandShape, _hand_centre, _hand_parts, \
+        _open_hand_offset
+    person = sample_people(1, 4)[0]
+    for shape in (DEFAULT_SHAPE, HandShape(spread=0.4, thumb_deg=25.0)):
+        fresh = _hand_centre(*_hand_parts(person, 0.0, shape))
+        cached = _open_hand_offset(person, shape)
+        assert np.array_equal(cached, fresh)
+        assert _open_hand_offset(person, shape) is cached
+        assert not cached.flags.writeable

@@ -16,6 +16,7 @@ parts, so it moves towards the wrist as the hand closes, as the paper observes (
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 
@@ -207,9 +208,16 @@ def _hand_centre(a: np.ndarray, b: np.ndarray, r: np.ndarray) -> np.ndarray:
     return (mid * vol[:, None]).sum(0) / vol.sum()
 
 
+@lru_cache(maxsize=256)
 def _open_hand_offset(person: Person, shape: HandShape = DEFAULT_SHAPE) -> np.ndarray:
+    """(3,) open hand's centre in the hand's frame, metres (read-only).
+
+    Cached: every frame of a person poses the same open hand (a quarter of
+    :func:`pose_body`'s time), and both keys are frozen dataclasses."""
     a, b, r = _hand_parts(person, 0.0, shape)
-    return _hand_centre(a, b, r)
+    centre = _hand_centre(a, b, r)
+    centre.flags.writeable = False
+    return centre
 
 
 def pose_body(person: Person, pose: BodyPose) -> BodyGeometry:
