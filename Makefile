@@ -79,7 +79,8 @@ STAGES := SYNTH=$(ENTRY),pipeline.synth.cli INGEST=$(ENTRY),pipeline.ingest \
   NB_CROPS=notebooks/hand_crops.py NB_STUDY=notebooks/study_analysis.py \
   BENCH_INGEST=bench/ingest.py BENCH_CLASSIFIER=bench/classifier.py BENCH_TPS=bench/tps.py \
   BENCH_TELEOP=bench/teleop.py BENCH_IMPORT=bench/import.py BENCH_SIMULATE=bench/simulate.py \
-  BENCH_PERCEPTION=bench/perception.py BENCH_HAND_ADAPT=bench/hand_adapt.py
+  BENCH_PERCEPTION=bench/perception.py BENCH_HAND_ADAPT=bench/hand_adapt.py \
+  BENCH_CV_CEILING=bench/cv_ceiling.py
 PROJECT_PY := $(shell find $(wildcard pipeline analysis study bench notebooks) -name '*.py' \
   -not -path '*/__pycache__/*')
 $(DEPS_MK): tools/deps.py Makefile $(PROJECT_PY)

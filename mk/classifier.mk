@@ -54,3 +54,13 @@ bench/results/hand_adapt_held_out.json: $(BENCH_HAND_ADAPT_SRC) $(PROFILE_FILE) 
     | $(INSTALLED)
 	$(PY) bench/hand_adapt.py --profile "$$PROFILE" --models $(CLF_MODELS) --held-out --out $@
 BENCH_TARGETS += bench/results/hand_adapt_held_out.json
+
+# Ceiling of the cross-validated accuracy (docs/classifier.md): recipes with more epochs, with
+# and without augmentation, on the paper's two folds. About 20 minutes on 2 cores, so it is
+# its own target and not part of `make bench`.
+bench/results/cv_ceiling.json: $(BENCH_CV_CEILING_SRC) $(PROFILE_FILE) $(CLF_HANDS)/index.parquet \
+    | $(INSTALLED)
+	$(PY) bench/cv_ceiling.py --profile "$$PROFILE" --hands $(CLF_HANDS) --out $@
+
+.PHONY: bench-ceiling
+bench-ceiling: bench/results/cv_ceiling.json ## The CV ceiling of the paper's crops (20 min)

@@ -124,8 +124,13 @@ def test_synth_cli_writes_the_generated_compression_and_the_same_frames(tmp_path
 
 
 def test_open_hand_offset_is_cached_read_only_and_unchanged():
-    from pipeline.synth.body import DEFAULT_SHAPE, HandShape, _hand_centre, _hand_parts, \
-        _open_hand_offset
+    from pipeline.synth.body import (
+        DEFAULT_SHAPE,
+        HandShape,
+        _hand_centre,
+        _hand_parts,
+        _open_hand_offset,
+    )
     person = sample_people(1, 4)[0]
     for shape in (DEFAULT_SHAPE, HandShape(spread=0.4, thumb_deg=25.0)):
         fresh = _hand_centre(*_hand_parts(person, 0.0, shape))
