@@ -17,7 +17,7 @@ Per recipe: the accuracy of each fold and their mean (%), the errors of both fol
 distance to the nearest change of label (``pipeline.windows.label_change_distance``: 0, 1,
 2, 3 or more frames), and the real SR305 open palms read as open by each fold's model (the
 augmentation is what the rotated palms need). Each fold trains its recipes one after the
-other on one torch thread, the two folds side by side: about 40 CPU-minutes.
+other on one torch thread, the two folds side by side: about 33 CPU-minutes.
 
 Writes ``bench/results/cv_ceiling.json``.
 """
