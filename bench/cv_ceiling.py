@@ -40,7 +40,7 @@ from pipeline.classify.generalise import protocol_settings
 from pipeline.classify.realpalms import read_real_palms, score_real_palms
 from pipeline.classify.train import predict_proba
 from pipeline.profiles import profile_section
-from pipeline.windows import label_change_distance
+from pipeline.windows import DISTANCE_BINS, label_change_distance, label_distance_counts
 
 #: name -> (family, augmented, epochs, epochs averaged, the recipe whose frozen conv layers
 #: it starts from or None); trained in this order
@@ -51,17 +51,13 @@ RECIPES: Final[dict[str, tuple[str, bool, int, int, str | None]]] = {
     "lrcn_plain_on_cnn_plain_40": ("lrcn", False, 8, 4, "cnn_plain_40"),
 }
 
-#: distance bins (frames to the nearest label change) of the errors: 0, 1, 2, 3 or more
-DISTANCE_BINS: Final[tuple[str, ...]] = ("0", "1", "2", "3+")
-
-
 def _fold_job(args: tuple[str, Path, int, int, list[str]]) -> dict[str, dict[str, Any]]:
     """Train the recipes ``names`` on one episode fold -> per recipe its accuracy, errors by
     label distance and real palms read open."""
     profile, hands, seed, fold, names = args
     data = load_hands(hands)
     section = deploy_section(profile) or {}
-    distance = np.minimum(label_change_distance(data.index), 3)
+    distance = label_change_distance(data.index)
     palms = read_real_palms()
     _, tcfg, _ = protocol_settings(profile)
     models: dict[str, Any] = {}
@@ -77,11 +73,11 @@ def _fold_job(args: tuple[str, Path, int, int, list[str]]) -> dict[str, dict[str
         models[name] = model
         _, test = cell_sets(data, "episode", fold, cfg.n, 15)
         wrong = (predict_proba(model, test) > 0.5) != test.labels.astype(bool)
-        dist = distance[test.rows[:, -1]]  # a window's last row is its labelled frame
+        # a window's last row is its labelled frame
+        frames, errors = label_distance_counts(distance[test.rows[:, -1]], wrong)
         real = score_real_palms(model, palms, tcfg.crop) if palms is not None else None
         out[name] = {"accuracy": 100.0 * float(1.0 - wrong.mean()),
-                     "frames": [int((dist == k).sum()) for k in range(4)],
-                     "errors": [int((wrong & (dist == k)).sum()) for k in range(4)],
+                     "frames": frames, "errors": errors,
                      "real_palms_read_open": real["read_open"] if real else None,
                      "real_palms": real["hand_frames"] if real else None,
                      "seconds": round(time.perf_counter() - t0, 1)}

@@ -63,7 +63,7 @@ from pipeline.classify.models import config_from_dict
 from pipeline.classify.realpalms import read_real_palms, score_real_palms
 from pipeline.classify.train import predict_proba
 from pipeline.profiles import profile_section
-from pipeline.windows import label_change_distance
+from pipeline.windows import DISTANCE_BINS, label_change_distance, label_distance_counts
 
 
 def sim_failures(sim: Path) -> dict[str, Any]:
@@ -77,10 +77,6 @@ def sim_failures(sim: Path) -> dict[str, Any]:
             "sim_failed_attempts": failed, "sim_attempts": len(outcomes),
             "sim_hand_calibration": bool(cohort.get("config", {}).get("hand_calibration",
                                                                        False))}
-
-
-#: distance bins (frames to the nearest label change) of the CV errors: 0, 1, 2, 3 or more
-DISTANCE_BINS = ("0", "1", "2", "3+")
 
 
 def hand_lengths(n: int, seed: int) -> dict[str, float]:
@@ -124,11 +120,10 @@ def _cv_job(args: tuple) -> dict[str, dict[str, Any]]:
         _, test = cell_sets(data, "episode", fold, model.config.n, 15)
         wrong = (predict_proba(model, test) > 0.5) != test.labels.astype(bool)
         # a window's last row is its labelled frame
-        dist = np.minimum(change_distance[test.rows[:, -1]], 3)
-        out[fam] = {"accuracy": rec["metrics"]["accuracy"],
-                    "frames": [int((dist == k).sum()) for k in range(4)],
-                    "errors": [int((wrong & (dist == k)).sum()) for k in range(4)],
-                    "far_closed_read_open": int((wrong & (dist == 3)
+        dist = change_distance[test.rows[:, -1]]
+        frames, errors = label_distance_counts(dist, wrong)
+        out[fam] = {"accuracy": rec["metrics"]["accuracy"], "frames": frames, "errors": errors,
+                    "far_closed_read_open": int((wrong & (dist >= 3)
                                                  & (test.labels == 1)).sum())}
     return out
 

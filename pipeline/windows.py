@@ -9,6 +9,7 @@ or people, never from windows, so no recording contributes to both sides of a sp
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Final
 
 import numpy as np
 import pandas as pd
@@ -143,3 +144,16 @@ def label_change_distance(index: pd.DataFrame) -> np.ndarray:
                           change[np.minimum(after, len(change) - 1)] - 1 - i, len(index))
         out[rows] = np.minimum(before_d, next_d)
     return out
+
+
+#: bins of :func:`label_distance_counts`: 0, 1, 2, 3 or more frames to the nearest change
+DISTANCE_BINS: Final[tuple[str, ...]] = ("0", "1", "2", "3+")
+
+
+def label_distance_counts(distance: np.ndarray, wrong: np.ndarray) -> tuple[list[int], list[int]]:
+    """Test frames and errors per :data:`DISTANCE_BINS` -> (frames, errors), 4 counts each.
+
+    distance: (M,) :func:`label_change_distance` of each test frame; wrong: (M,) bool."""
+    binned = np.minimum(distance, len(DISTANCE_BINS) - 1)
+    return ([int((binned == k).sum()) for k in range(len(DISTANCE_BINS))],
+            [int((wrong & (binned == k)).sum()) for k in range(len(DISTANCE_BINS))])

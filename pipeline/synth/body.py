@@ -15,7 +15,7 @@ parts, so it moves towards the wrist as the hand closes, as the paper observes (
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
 
 import numpy as np
@@ -208,14 +208,19 @@ def _hand_centre(a: np.ndarray, b: np.ndarray, r: np.ndarray) -> np.ndarray:
     return (mid * vol[:, None]).sum(0) / vol.sum()
 
 
-@lru_cache(maxsize=256)
 def _open_hand_offset(person: Person, shape: HandShape = DEFAULT_SHAPE) -> np.ndarray:
     """(3,) open hand's centre in the hand's frame, metres (read-only).
 
     Cached: every frame of a person poses the same open hand (a quarter of
-    :func:`pose_body`'s time), and both keys are frozen dataclasses."""
-    a, b, r = _hand_parts(person, 0.0, shape)
-    centre = _hand_centre(a, b, r)
+    :func:`pose_body`'s time). The key keeps only what shapes the hand itself, so that a
+    spin drawn per frame, the sleeve or a held object do not miss the cache."""
+    return _open_hand_centre(person, replace(shape, spin=0.0, forearm_scale=1.0,
+                                             object_radius_m=0.0))
+
+
+@lru_cache(maxsize=256)
+def _open_hand_centre(person: Person, shape: HandShape) -> np.ndarray:
+    centre = _hand_centre(*_hand_parts(person, 0.0, shape))
     centre.flags.writeable = False
     return centre
 
