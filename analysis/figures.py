@@ -23,6 +23,7 @@ from analysis import schema  # noqa: E402
 from analysis.participants import natural_key  # noqa: E402
 from pipeline.atomic import atomic_path, write_json  # noqa: E402
 from pipeline.errors import UserError  # noqa: E402
+from study import outputs
 
 COLORS: Final[dict[str, str]] = {"NA-PM": "#4C72B0", "TPS-PM": "#DD8452"}
 MARKERS: Final[dict[str, str]] = {"NA-PM": "o", "TPS-PM": "s"}
@@ -210,6 +211,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    outputs.claim_dir(args.out, "analysis figures", inputs=[args.stats])
     manifest = make_figures(args.stats, args.out)
     for f in manifest["figures"]:
         print(f"wrote {args.out / f['path']}")

@@ -34,6 +34,7 @@ from scipy import stats
 from analysis.stats import outcomes as study_outcomes
 from pipeline.atomic import atomic_path, write_json
 from pipeline.errors import UserError
+from study import outputs
 from study.folders import likert_frame, load_root, trials_frame
 from study.vocabulary import NA_PM as NA
 from study.vocabulary import TPS_PM as TPS
@@ -229,6 +230,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from pipeline.simulate.config import load_config, read_cohort_record
 
+    outputs.claim_dir(args.out, "analysis power", inputs=[args.cohort])
     cohort, cfg = read_cohort_record(args.cohort, load_config(args.profile), args.hand_source)
     people = load_root(args.cohort / "participants", source="simulated")
     if not people:

@@ -20,6 +20,8 @@ from jinja2 import Environment, FileSystemLoader, StrictUndefined
 from analysis.report_sections import Inputs, build_sections
 from analysis.stats import load_reference
 from pipeline.atomic import atomic_path
+from pipeline.cli import add_force_argument
+from study import outputs
 
 TEMPLATES: Final[Path] = Path(__file__).with_name("templates")
 
@@ -55,10 +57,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="HTML file to write (default REPORTS/study_report.html)")
     parser.add_argument("--run-info", type=Path, default=None,
                         help="run.json written by Make: the dataset and profile of this run")
+    add_force_argument(parser, "replace the HTML file if it exists")
 
 
 def run(args: argparse.Namespace) -> int:
     out = args.out or args.reports / "study_report.html"
+    outputs.claim_file(out, "analysis report", force=args.force,
+                       inputs=[p for p in (args.run_info,) if p])
     ctx = write_report(args.reports, out, args.run_info)
     print(f"wrote {out} ({len(ctx['sections'])} sections, {ctx['n_missing']} missing "
           "artifacts)")

@@ -35,6 +35,7 @@ from analysis.participants import (
 )
 from pipeline.atomic import atomic_path, write_json
 from pipeline.errors import UserError
+from study import outputs
 
 REFERENCE_FILE: Final[Path] = Path(__file__).with_name("paper_reference.json")
 NA, TPS = schema.MAPPINGS
@@ -546,6 +547,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    outputs.claim_dir(args.out, "analysis stats", inputs=[args.real, args.simulated])
     recorded = load_root(args.real, source=ROOT_SOURCE[REAL_ROOT])
     simulated = load_root(args.simulated, source=ROOT_SOURCE[SIMULATED_ROOT])
     if not recorded and not simulated:

@@ -11,6 +11,7 @@ import argparse
 from pathlib import Path
 
 from pipeline.mapping import calibrate
+from study import outputs
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -20,6 +21,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    inputs = [*args.sessions, *(args.classifier or []),
+              *(p for p in (args.keyposes, args.robot_keyposes) if p is not None)]
+    for flag, folder in (("--maps", args.maps), ("--reports", args.reports),
+                         ("--rrd-dir", args.rrd_dir)):
+        if folder is not None:
+            outputs.claim_dir(folder, "pipeline calibrate", inputs=inputs, flag=flag)
     maps, code, error = calibrate.write_calibration(args)
     if args.rrd_dir is not None:
         from pipeline.viz.calibration import log_calibration

@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import signal
 import sys
 from collections.abc import Callable, Sequence
 
 from pipeline.errors import EXIT_USER_ERROR, UserError
+from study import outputs
 
 
 def run_commands(prog: str, description: str, commands: dict[str, str],
@@ -39,9 +41,16 @@ def run_commands(prog: str, description: str, commands: dict[str, str],
 
 
 def guarded(fn: Callable[[argparse.Namespace], int | None], args: argparse.Namespace) -> int:
-    """Run ``fn(args)``; a :class:`UserError` becomes one stderr line and exit code 2."""
+    """Run ``fn(args)``; a :class:`UserError` becomes one stderr line and exit code 2.
+
+    SIGTERM and SIGHUP end the command as an exception does, so that temporary files are
+    removed on those exits too; on success the output folders it claimed get their marker.
+    """
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, _exit_on_signal)
     try:
         code = fn(args)
+        outputs.mark_claimed()
     except UserError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_USER_ERROR
@@ -49,3 +58,13 @@ def guarded(fn: Callable[[argparse.Namespace], int | None], args: argparse.Names
         print("error: interrupted", file=sys.stderr)
         return 130
     return int(code or 0)
+
+
+def _exit_on_signal(signum: int, frame: object) -> None:
+    raise SystemExit(128 + signum)
+
+
+def add_force_argument(p: argparse.ArgumentParser,
+                       help: str = "replace output files that exist") -> None:
+    """The ``--force`` flag of a command's outputs (see :mod:`study.outputs`)."""
+    p.add_argument("--force", action="store_true", help=help)

@@ -24,7 +24,7 @@ GENERATED_COMPRESSION = "lz4"
 def previous_files(out: Path, manifest: str, list_key: str | tuple[str, ...]) -> set[str]:
     """Names of the ``*.mcap`` files in ``out``, after checking its manifest lists them all
     (under ``list_key``, or any of several keys; a key the manifest lacks lists nothing)."""
-    present = {p.name for p in out.glob("*.mcap")}
+    present = {p.name for p in out.glob("[!.]*.mcap")}
     listed: set[str] = set()
     path = out / manifest
     if path.is_file():

@@ -37,6 +37,8 @@ FRAMES_FILE: Final[str] = "frames.npy"
 INDEX_FILE: Final[str] = "index.parquet"
 INFO_FILE: Final[str] = "info.json"
 REPORT_FILE: Final[str] = "ingest.json"
+#: Every file a dataset folder holds.
+HAND_DATASET_FILES: Final[tuple[str, ...]] = (FRAMES_FILE, INDEX_FILE, INFO_FILE, REPORT_FILE)
 CROP_SHAPE: Final[tuple[int, int]] = (50, 50)
 
 #: Every feature of the dataset: the crops and the index columns, in index order.

@@ -20,6 +20,7 @@ from pipeline.episode import open_episode
 from pipeline.errors import UserError
 from pipeline.hands import CropConfig, crop_hand
 from pipeline.hands_dataset import (
+    HAND_DATASET_FILES,
     INDEX_COLUMNS,
     SDK_HAND_STATE,
     dataset_hash,
@@ -27,6 +28,7 @@ from pipeline.hands_dataset import (
     write_hands,
 )
 from pipeline.profiles import profile_section
+from study import outputs
 
 
 @dataclass
@@ -111,7 +113,10 @@ def ingest(paths: list[Path], out: Path, cfg: CropConfig = CropConfig(), salvage
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("episodes", nargs="+", type=Path, help="episode .mcap files")
-    p.add_argument("--out", required=True, type=Path, help="output folder (replaced atomically)")
+    p.add_argument("--out", required=True, type=Path,
+                   help="output folder: new, empty, or an earlier ingest's (replaced atomically)")
+    p.add_argument("--force", action="store_true",
+                   help="take over an unmarked folder that holds only hand-dataset files")
     p.add_argument("--profile", default="quick", help="profile name or .json (section ingest)")
     p.add_argument("--salvage", action="store_true",
                    help="ingest the complete chunks of damaged files and report what was lost")
@@ -119,6 +124,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    outputs.claim_dir(args.out, "pipeline ingest", force=args.force, inputs=args.episodes,
+                      replaces=True, own=HAND_DATASET_FILES)
     section = profile_section(args.profile, "ingest")
     known = {f.name for f in fields(CropConfig)}
     cfg = CropConfig(**{k: v for k, v in section.items() if k in known})

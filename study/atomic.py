@@ -1,7 +1,10 @@
 """Atomic writes: a temporary file in the target's folder, then ``os.replace``.
 
 An interrupted stage therefore never leaves a half-written artifact that a later stage
-would trust: either the old file (or nothing) is there, or the complete new one.
+would trust: either the old file (or nothing) is there, or the complete new one. Temporary
+names are hidden and carry the writer's process id (``.NAME.tmp-PID-XXXX``); they are removed
+on every exit path that Python sees, and those of a killed writer (whose process is gone) are
+removed by the next write of the same target.
 """
 
 from __future__ import annotations
@@ -15,6 +18,8 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+from study import outputs
+
 _UMASK = os.umask(0)
 os.umask(_UMASK)
 
@@ -26,8 +31,10 @@ def atomic_path(target: str | os.PathLike[str], suffix: str = "") -> Iterator[Pa
     On an exception the temporary file is removed and ``target`` is left untouched.
     """
     target = Path(target)
+    outputs.check_not_input(target)
     target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=suffix or ".tmp",
+    remove_stale_temporaries(target)
+    fd, tmp = tempfile.mkstemp(prefix=_tmp_prefix(target), suffix=suffix or ".tmp",
                                dir=target.parent)
     os.close(fd)
     tmp_path = Path(tmp)
@@ -35,6 +42,7 @@ def atomic_path(target: str | os.PathLike[str], suffix: str = "") -> Iterator[Pa
         yield tmp_path
         if tmp_path.exists():  # mkstemp creates 0600; give the artifact the usual mode
             os.chmod(tmp_path, 0o666 & ~_UMASK)
+        _mark_if_claimed(target.parent)
         os.replace(tmp_path, target)
     except BaseException:
         tmp_path.unlink(missing_ok=True)
@@ -48,11 +56,17 @@ def atomic_dir(target: str | os.PathLike[str]) -> Iterator[Path]:
     The previous ``target`` (if any) is kept until the new one is complete, then removed.
     """
     target = Path(target)
+    outputs.check_not_input(target)
     target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
+    remove_stale_temporaries(target)
+    tmp = Path(tempfile.mkdtemp(prefix=_tmp_prefix(target), dir=target.parent))
     os.chmod(tmp, 0o777 & ~_UMASK)
     try:
         yield tmp
+        writers = (outputs.read_marker(target) or set()) | outputs.claimed_commands(target)
+        if writers:  # the folder keeps its marker across the swap
+            outputs.write_marker(tmp, writers)
+        _mark_if_claimed(target.parent)
         old = None
         if target.exists():
             old = target.with_name(f".{target.name}.old-{os.getpid()}")
@@ -63,6 +77,51 @@ def atomic_dir(target: str | os.PathLike[str]) -> Iterator[Path]:
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+
+
+def _tmp_prefix(target: Path) -> str:
+    return f".{target.name}.tmp-{os.getpid()}-"
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError):
+        return True
+    return True
+
+
+def remove_stale_temporaries(target: str | os.PathLike[str]) -> list[str]:
+    """Remove the temporary files and folders of ``target`` left by writers that were killed
+    (their process is gone); returns their names."""
+    target = Path(target)
+    removed: list[str] = []
+    try:
+        siblings = list(target.parent.iterdir())
+    except OSError:
+        return removed
+    for tag in ("tmp", "old"):
+        head = f".{target.name}.{tag}-"
+        for entry in siblings:
+            if not entry.name.startswith(head):
+                continue
+            pid = entry.name[len(head):].split("-", 1)[0]
+            if not pid.isdigit() or _pid_alive(int(pid)):
+                continue
+            if entry.is_dir() and not entry.is_symlink():
+                shutil.rmtree(entry, ignore_errors=True)
+            else:
+                entry.unlink(missing_ok=True)
+            removed.append(entry.name)
+    return removed
+
+
+def _mark_if_claimed(folder: Path) -> None:
+    commands = outputs.claimed_commands(folder)
+    if commands and folder.is_dir():
+        outputs.write_marker(folder, commands)
 
 
 def write_json(target: str | os.PathLike[str], obj: Any) -> None:

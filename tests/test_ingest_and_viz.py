@@ -55,12 +55,13 @@ def test_damaged_bag_refused_then_salvaged(bags, tmp_path):
     data = bags[0].read_bytes()
     cut.write_bytes(data[: int(len(data) * 0.7)])
     out = tmp_path / "hands"
-    out.mkdir()
-    (out / "keep.txt").write_text("earlier result")
+    earlier = [sys.executable, "-m", "pipeline", "ingest", str(bags[1]), "--out", str(out)]
+    assert subprocess.run(earlier, capture_output=True, text=True).returncode == 0
+    stored = (out / "info.json").read_bytes()
     cmd = [sys.executable, "-m", "pipeline", "ingest", str(cut), "--out", str(out)]
     r = subprocess.run(cmd, capture_output=True, text=True)
     assert r.returncode == 2 and "could be recovered" in r.stderr
-    assert (out / "keep.txt").read_text() == "earlier result"  # nothing stored was lost
+    assert (out / "info.json").read_bytes() == stored  # nothing stored was lost
     r = subprocess.run(cmd + ["--salvage"], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert "frames lost" in r.stderr

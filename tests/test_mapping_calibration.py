@@ -108,19 +108,20 @@ def test_calibrate_judges_attempts_in_order_and_uses_the_first_accepted(bags, tm
 
 def test_only_rejected_attempts_exit_1_with_the_map_marked_rejected(bags, tmp_path, capsys):
     _, _, swapped, _ = bags
-    code, out = _calibrate([str(swapped), "--maps", str(tmp_path), "--profile",
+    code, out = _calibrate([str(swapped), "--maps", str(tmp_path / "maps"), "--profile",
                             _profile(tmp_path)], capsys)
     assert code == 1
-    assert not load_map(tmp_path / "syn01.json").qa_accepted
-    code, _ = _calibrate([str(swapped), "--maps", str(tmp_path), "--profile",
+    assert not load_map(tmp_path / "maps" / "syn01.json").qa_accepted
+    code, _ = _calibrate([str(swapped), "--maps", str(tmp_path / "maps"), "--profile",
                           _profile(tmp_path), "--exit-zero"], capsys)
     assert code == 0
 
 
 def test_map_file_predicts_like_its_spline_from_raw_arm_vectors(bags, tmp_path, capsys):
     d, clean, _, _ = bags
-    _calibrate([str(clean), "--maps", str(tmp_path), "--profile", _profile(tmp_path)], capsys)
-    pm = load_map(tmp_path / "syn01.json")
+    _calibrate([str(clean), "--maps", str(tmp_path / "maps"), "--profile", _profile(tmp_path)],
+               capsys)
+    pm = load_map(tmp_path / "maps" / "syn01.json")
     ep = read_episode(clean)
     frames = ep.joints[::50]
     u = arm_vector(frames)  # raw, as the live loop computes it
@@ -137,9 +138,9 @@ def test_author_csv_calibrates_and_edited_maps_are_refused(tmp_path, capsys):
     from pipeline.mapping.calibsynth import AUTHOR_KEYPOSES
 
     code, out = _calibrate(["--keyposes", str(AUTHOR_KEYPOSES), "--participant", "a1",
-                            "--maps", str(tmp_path)], capsys)
+                            "--maps", str(tmp_path / "maps")], capsys)
     assert code == 0, out.err
-    path = tmp_path / "a1.json"
+    path = tmp_path / "maps" / "a1.json"
     pm = load_map(path)
     assert pm.qa_accepted and pm.napm is None
     np.testing.assert_allclose(pm.tps.predict(X_AUTHOR), pm.robot_keyposes, atol=1e-12)
@@ -171,7 +172,7 @@ def test_fewer_than_16_holds(tmp_path, capsys):
     last = int(np.flatnonzero(ep.keyposes == 11)[-1]) + 1
     cut = Episode(ep.meta, ep.stamps_ns[:last], ep.joints[:last], keyposes=ep.keyposes[:last])
     code, out = _calibrate([str(_write(tmp_path, "syn01_cal1", cut)), "--maps",
-                            str(tmp_path)], capsys)
+                            str(tmp_path / "maps")], capsys)
     _assert_user_error(code, out, "has only 12 keypose holds, expected 16")
 
 
@@ -180,7 +181,7 @@ def test_keypose_never_prompted(tmp_path, capsys):
     prompts = ep.keyposes.copy()
     prompts[prompts == 7] = -1
     code, out = _calibrate([str(_write(tmp_path, "syn01_cal1", dataclasses.replace(
-        ep, keyposes=prompts))), "--maps", str(tmp_path)], capsys)
+        ep, keyposes=prompts))), "--maps", str(tmp_path / "maps")], capsys)
     _assert_user_error(code, out, "keypose(s) [7] never prompted")
 
 
@@ -212,13 +213,13 @@ def test_bad_keypose_csv(tmp_path, capsys, edit, match):
     X = X_AUTHOR.copy()
     edit(X)
     code, out = _calibrate(["--keyposes", _csv(tmp_path, X), "--participant", "a1",
-                            "--maps", str(tmp_path)], capsys)
+                            "--maps", str(tmp_path / "maps")], capsys)
     _assert_user_error(code, out, match)
 
 
 def test_too_few_keyposes_in_csv(tmp_path, capsys):
     code, out = _calibrate(["--keyposes", _csv(tmp_path, X_AUTHOR[:15]), "--participant",
-                            "a1", "--maps", str(tmp_path)], capsys)
+                            "a1", "--maps", str(tmp_path / "maps")], capsys)
     _assert_user_error(code, out, "has 15 keyposes, expected 16")
 
 
@@ -226,8 +227,9 @@ def test_unknown_kernel_one_line_from_the_real_cli(tmp_path):
     from pipeline.mapping.calibsynth import AUTHOR_KEYPOSES
 
     r = subprocess.run([sys.executable, "-m", "pipeline", "calibrate", "--keyposes",
-                        str(AUTHOR_KEYPOSES), "--participant", "a1", "--maps", str(tmp_path),
-                        "--kernel", "gaussian"], capture_output=True, text=True)
+                        str(AUTHOR_KEYPOSES), "--participant", "a1", "--maps",
+                        str(tmp_path / "maps"), "--kernel", "gaussian"],
+                       capture_output=True, text=True)
     assert r.returncode == 2
     assert r.stderr.strip().splitlines() == [
         "error: unknown TPS kernel 'gaussian': expected one of 'r', 'r2logr'"]

@@ -82,9 +82,9 @@ def one_line_error(capsys, *needles: str) -> str:
 def test_rejected_map_is_refused_unless_forced(inputs, tmp_path, capsys):
     out = tmp_path / "r.mcap"
     assert teleop(*base(inputs, out, "rejected")) == 2
-    one_line_error(capsys, "QA rejected", "folds over", "--force")
+    one_line_error(capsys, "QA rejected", "folds over", "--force-map")
     assert not out.exists()
-    assert teleop(*base(inputs, out, "rejected"), "--force") == 0
+    assert teleop(*base(inputs, out, "rejected"), "--force-map") == 0
     assert "QA-rejected" in capsys.readouterr().err
     assert read_teleop_bag(out).meta["forced"] == "True"
 

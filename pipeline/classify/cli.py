@@ -20,6 +20,7 @@ from pipeline.classify.models import paper_columns, weight_count
 from pipeline.classify.search import LOCAL, dask_client
 from pipeline.classify.train import DEVICES
 from pipeline.errors import UserError
+from study import outputs
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -147,9 +148,11 @@ def run(args: argparse.Namespace) -> int:
     from pipeline.classify.data import load_hands
     from pipeline.classify.study import run_study
 
+    work = args.work or Path("dataset/derived/grid") / Path(prof.name).stem
+    for flag, folder in (("--work", work), ("--tables", args.tables), ("--models", args.models)):
+        outputs.claim_dir(folder, "pipeline grid", inputs=[args.hands], flag=flag)
     data = load_hands(args.hands)
     prof = check_folds(prof, data.index)
-    work = args.work or Path("dataset/derived/grid") / Path(prof.name).stem
     full = set(families) == set(prof.grids) and not configs
     from pipeline.classify.background import BesideTheGrid
 

@@ -45,7 +45,7 @@ def read_real_palms(directory: Path = REAL_DIR) -> list[RealFrame] | None:
     if not directory.is_dir():
         return None
     out = []
-    for p in sorted(directory.glob("*.png")):
+    for p in sorted(directory.glob("[!.]*.png")):
         raw = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
         if raw is None or raw.dtype != np.uint16:
             continue

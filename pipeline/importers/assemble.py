@@ -39,6 +39,7 @@ from pipeline.importers.labels import labels_from_csv, labels_from_messages
 from pipeline.importers.matching import frame_period_ns, match_to_frames, take
 from pipeline.importers.mkv import read_mkv_depth
 from pipeline.kinect import Intrinsics
+from study import outputs
 
 KINDS = ("hands", "calibration")
 
@@ -77,13 +78,15 @@ class Depth:
     extra: dict[str, str] = field(default_factory=dict)
 
 
-def target_path(out: Path, opts: ImportOptions) -> Path:
+def target_path(out: Path, opts: ImportOptions, sources: list[Path]) -> Path:
     check_id("participant", opts.participant)
     check_id("episode", opts.episode)
     target = Path(out) / f"{opts.participant}_{opts.episode}.mcap"
-    if target.exists() and not opts.force:
-        raise ImportFailure(f"{target}: exists; pass --force to replace it")
-    return target
+    inputs = [*sources, *(p for p in (opts.body_file, opts.labels_csv, opts.calibration)
+                          if p is not None)]
+    # an episode is added to the folder (dataset/recordings is its documented place)
+    return outputs.claim_file(target, "pipeline import", force=opts.force, inputs=inputs,
+                              data_root_ok=True)
 
 
 def depth_topic(bag: Bag, opts: ImportOptions) -> str:
@@ -184,7 +187,7 @@ def import_recording(sources: list[Path], out: Path, opts: ImportOptions) -> dic
     t_start = time.perf_counter()
     if opts.kind not in KINDS:
         raise ImportFailure(f"--kind {opts.kind!r}: expected one of {', '.join(KINDS)}")
-    target = target_path(out, opts)
+    target = target_path(out, opts, [Path(s) for s in sources])
     if not sources:
         raise ImportFailure("import: no recording given")
     sources = [Path(s) for s in sources]

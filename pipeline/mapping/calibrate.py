@@ -118,7 +118,7 @@ def _session_paths(inputs: list[Path]) -> list[Path]:
     paths: list[Path] = []
     for p in inputs:
         if p.is_dir():
-            found = sorted(p.glob("*.mcap"))
+            found = sorted(p.glob("[!.]*.mcap"))  # not hidden temporaries
             if not found:
                 raise UserError(f"{p}: folder holds no .mcap calibration sessions")
             paths += found
@@ -264,7 +264,7 @@ def _write_reports(args: argparse.Namespace, records: dict[str, list[dict[str, A
     if args.reports is None:
         return
     rows = [_qa_row(pid, r) for pid in sorted(records) for r in records[pid]]
-    for stale in (args.reports / "qa").glob("*.json"):  # another run's participants
+    for stale in (args.reports / "qa").glob("[!.]*.json"):  # another run's participants
         if stale.stem not in records:
             stale.unlink()
     for pid, recs in records.items():

@@ -31,6 +31,7 @@ from typing import Any, Final
 import numpy as np
 
 from pipeline.atomic import write_json
+from pipeline.cli import add_force_argument
 from pipeline.episode import Episode, EpisodeMeta, write_episode
 from pipeline.errors import UserError
 from pipeline.generated import GENERATED_COMPRESSION
@@ -40,6 +41,7 @@ from pipeline.mapping.config import CalibSynthConfig, MappingConfig, load_config
 from pipeline.mapping.session import N_KEYPOSES, STRETCH_PROMPT
 from pipeline.profiles import profile_section
 from pipeline.robot.keyposes import default_robot_keyposes, read_keypose_csv
+from study import outputs
 
 GENERATOR: Final[str] = "pipeline.mapping.calibsynth/1"
 MANIFEST: Final[str] = "manifest.json"
@@ -380,9 +382,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="parallel processes")
     p.add_argument("--no-hand-prompts", action="store_true",
                    help="skip the hand-prompt recordings (open/closed at three keyposes)")
+    add_force_argument(p, "take over an unmarked folder that holds only sessions and a manifest")
 
 
 def run(args: argparse.Namespace) -> int:
+    outputs.claim_dir(args.out, "pipeline calibration-synth", force=args.force,
+                      own=("*.mcap", MANIFEST))
     cfg = load_config(args.profile)
     synth = profile_section(args.profile, "synth")
     n = args.people if args.people is not None else int(synth.get("n_people", 7))

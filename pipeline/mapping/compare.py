@@ -27,12 +27,14 @@ import numpy as np
 from scipy.spatial import ConvexHull, Delaunay
 
 from pipeline.atomic import atomic_path, write_json
+from pipeline.cli import add_force_argument
 from pipeline.errors import UserError
 from pipeline.mapping.arm import mirror_h
 from pipeline.mapping.config import CompareConfig, MappingConfig, load_config
 from pipeline.mapping.mapfile import PoseMap, load_map
 from pipeline.mapping.qa import hull_samples
 from pipeline.robot.workspace import RobotWorkspace
+from study import outputs
 
 METHODS: Final[tuple[str, ...]] = ("NA-PM", "TPS-PM")
 COLUMNS: Final[tuple[str, ...]] = (
@@ -215,14 +217,20 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="folder for napm_vs_tps.{csv,md,json}")
     p.add_argument("--figure", type=Path, default=None, help="PNG figure to write")
     p.add_argument("--profile", default="quick", help="profile name or .json")
+    add_force_argument(p, "replace the --figure file if it exists")
 
 
 def run(args: argparse.Namespace) -> int:
+    outputs.claim_dir(args.out_dir, "pipeline mapping-compare", inputs=args.maps,
+                      flag="--out-dir")
+    if args.figure is not None:
+        outputs.claim_file(args.figure, "pipeline mapping-compare", force=args.force,
+                           inputs=args.maps, flag="--figure")
     cfg = load_config(args.profile)
     paths: list[Path] = []
     for p in args.maps:
         # a maps folder also holds index.json and each user's hand calibration <id>.hand.json
-        paths += sorted(q for q in p.glob("*.json") if q.name != "index.json"
+        paths += sorted(q for q in p.glob("[!.]*.json") if q.name != "index.json"
                         and not q.name.endswith(".hand.json")) if p.is_dir() else [p]
     if not paths:
         raise UserError(f"no map files in {', '.join(map(str, args.maps))}")

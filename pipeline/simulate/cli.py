@@ -13,7 +13,9 @@ from typing import Any
 import numpy as np
 
 from pipeline.atomic import write_json
+from pipeline.cli import add_force_argument
 from pipeline.errors import UserError
+from study import outputs
 
 DEFAULT_OUT = Path("dataset/derived/simulated")
 DEFAULT_REPORTS = Path("reports/simulation")
@@ -59,6 +61,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     t.add_argument("--json", type=Path, default=None, help="write the attempt record as JSON")
     t.add_argument("--world", choices=("physics", "rules"), default=None,
                    help="task world of the attempt (default: profile simulate.trial.world)")
+    add_force_argument(t, "replace the --rrd and --json files if they exist")
     f = sub.add_parser("fit", help="fit the participant model on one mapping's paper timings, "
                        "predict the other's (reports/simulation/fit.json)")
     _common(f)
@@ -111,6 +114,7 @@ def _resources(args: argparse.Namespace, cfg: Any) -> Any:
 def _cohort(args: argparse.Namespace) -> int:
     from pipeline.simulate.cohort import draw_cohort, write_cohort
 
+    outputs.claim_dir(args.out, "pipeline simulate cohort")
     cfg = _config(args)
     res = _resources(args, cfg)
     records, excluded = draw_cohort(cfg.n_participants, res, cfg.jobs)
@@ -136,6 +140,7 @@ def _pool(args: argparse.Namespace) -> int:
     from pipeline.simulate.config import read_cohort_record
     from study.folders import load_root
 
+    outputs.claim_dir(args.cohort, "pipeline simulate pool", flag="--cohort")
     cohort, cfg = read_cohort_record(args.cohort, _config(args), args.hand_source)
     people = load_root(args.cohort / "participants", source="simulated")
     drawn = max([natural_index(p) for p in cohort["participants"]]
@@ -180,6 +185,11 @@ def _remove_stale(folder: Path) -> None:
 
 
 def _trial(args: argparse.Namespace) -> int:
+    inputs = [p for p in (args.map, args.scene, args.classifier) if p]
+    for flag, path in (("--rrd", args.rrd), ("--json", args.json)):
+        if path is not None:
+            outputs.claim_file(path, "pipeline simulate trial", force=args.force,
+                               inputs=inputs, flag=flag)
     from pipeline.mapping.mapfile import load_map
     from pipeline.simulate.cohort import (
         _hand_calibration,
@@ -270,6 +280,7 @@ def _fit(args: argparse.Namespace) -> int:
     from pipeline.simulate.fit import run_fit, write_fit
     from pipeline.simulate.scene import load_scene
 
+    outputs.claim_dir(args.out, "pipeline simulate fit", inputs=[args.real])
     cfg = _config(args)
     fc = dataclasses.replace(cfg.fit, jobs=cfg.jobs) if args.jobs is not None else cfg.fit
     doc = run_fit(cfg, fc, args.real, load_scene(args.scene), args.profile)

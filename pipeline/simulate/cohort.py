@@ -132,7 +132,7 @@ def read_fitted_calibrations(folder: Path) -> dict[str, dict[str, Any]]:
     import json
 
     out = []
-    for path in sorted((folder / "records").glob("*.json")):
+    for path in sorted((folder / "records").glob("[!.]*.json")):
         maps = folder / "maps" / path.name
         if maps.is_file():
             rec = json.loads(path.read_text(encoding="utf-8"))

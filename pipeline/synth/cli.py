@@ -13,12 +13,14 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.atomic import write_json
+from pipeline.cli import add_force_argument
 from pipeline.episode import write_episode
 from pipeline.errors import UserError
 from pipeline.generated import GENERATED_COMPRESSION, previous_files, remove_stale
 from pipeline.profiles import profile_section
 from pipeline.synth.episodes import GENERATOR, SynthConfig, generate_episode
 from pipeline.synth.people import Person, sample_people
+from study import outputs
 
 MANIFEST = "manifest.json"
 
@@ -31,6 +33,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--frames", type=int, default=None,
                    help="mean frames per episode (default: profile)")
     p.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="parallel processes")
+    add_force_argument(p, "take over an unmarked folder that holds only episodes and a manifest")
 
 
 def _one(person: Person, index: int, cfg: SynthConfig, out: Path) -> dict:
@@ -68,6 +71,7 @@ def synthesize(out: Path, cfg: SynthConfig, seed: int, jobs: int = 1) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
+    outputs.claim_dir(args.out, "pipeline synth", force=args.force, own=("*.mcap", MANIFEST))
     section = profile_section(args.profile, "synth")
     known = {f.name for f in fields(SynthConfig)}
     cfg = SynthConfig(**{k: v for k, v in section.items() if k in known})

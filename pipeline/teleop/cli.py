@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from pipeline.atomic import write_json
+from pipeline.cli import add_force_argument
 from pipeline.episode import open_episode
 from pipeline.errors import UserError
 from pipeline.teleop.components import load_mapping, load_streaming_classifier
@@ -22,6 +23,7 @@ from pipeline.teleop.config import load_config
 from pipeline.teleop.loop import LoopResult, TeleopLoop, run_loop
 from pipeline.teleop.output import TeleopBagWriter
 from pipeline.teleop.sources import FrameSource, ReplaySource
+from study import outputs
 from study.vocabulary import mapping_name
 
 
@@ -47,8 +49,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     viz = p.add_mutually_exclusive_group()
     viz.add_argument("--rrd", type=Path, metavar="FILE", help="also write a rerun log (.rrd)")
     viz.add_argument("--spawn", action="store_true", help="also log to a live rerun viewer")
-    p.add_argument("--force", action="store_true",
+    p.add_argument("--force-map", action="store_true",
                    help="drive with a map whose calibration QA rejected it")
+    add_force_argument(p, "replace the output bag, its sidecar JSON files and --rrd if they "
+                          "exist")
     p.add_argument("--skip-unmapped", action="store_true",
                    help="with --maps: when no replayed episode's participant has a map, say so "
                         "in one line and exit 0 without writing (for Make)")
@@ -114,6 +118,12 @@ def open_source(args: argparse.Namespace, episode: Path) -> FrameSource:
 def run(args: argparse.Namespace) -> int:
     if args.out.suffix != ".mcap":
         raise UserError(f"--out {args.out}: expected a .mcap file name")
+    inputs = [*args.replay, args.classifier, *(p for p in (args.map, args.maps) if p)]
+    for flag, path in (("--out", args.out), ("--out", sidecar(args.out, "latency")),
+                       ("--out", sidecar(args.out, "summary")), ("--rrd", args.rrd)):
+        if path is not None:
+            outputs.claim_file(path, "pipeline teleop", force=args.force, inputs=inputs,
+                               flag=flag)
     cfg = load_config(args.profile)
     which = mapping_name(args.mapping, "--mapping") if args.mapping else cfg.mapping
     # everything that can be refused is checked before the first frame
@@ -132,12 +142,12 @@ def run(args: argparse.Namespace) -> int:
     if args.map is None:
         args.map = map_of(args.maps, source.participant, listed)
     classifier = load_streaming_classifier(args.classifier, cfg, device=args.device)
-    loaded = load_mapping(args.map, which, force=args.force, profile=args.profile)
+    loaded = load_mapping(args.map, which, force=args.force_map, profile=args.profile)
     if source.participant and source.participant != loaded.participant:
         print(f"warning: {source.name} shows {source.participant}, but {args.map} is the map of "
               f"{loaded.participant}", file=sys.stderr)
     if not loaded.qa_accepted:
-        print(f"warning: driving with a QA-rejected map ({args.map}) because of --force",
+        print(f"warning: driving with a QA-rejected map ({args.map}) because of --force-map",
               file=sys.stderr)
     from dataclasses import replace
 
@@ -150,7 +160,7 @@ def run(args: argparse.Namespace) -> int:
     inputs = {"source": source.name, "participant": source.participant or "",
               "map": str(args.map), "map_participant": loaded.participant,
               "mapping": which, "classifier": str(args.classifier),
-              "classifier_window": str(classifier.n), "forced": str(bool(args.force)),
+              "classifier_window": str(classifier.n), "forced": str(bool(args.force_map)),
               "qa_accepted": str(loaded.qa_accepted), "realtime": str(bool(args.realtime)),
               "profile": args.profile,
               "hand_threshold": "" if hand_cal is None else f"{hand_cal.threshold:.4f}",

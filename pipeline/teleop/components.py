@@ -65,7 +65,7 @@ def load_mapping(path: str | os.PathLike[str], which: str, force: bool = False,
     if not pm.qa_accepted and not force:
         why = "; ".join(reasons[:3]) or "no reason recorded"
         raise UserError(f"{path}: calibration QA rejected this map ({why}); expected an "
-                        "accepted map: recalibrate, or pass --force to drive with it anyway")
+                        "accepted map: recalibrate, or pass --force-map to drive with it anyway")
     mapping: ArmMapping = pm if which == TPS_PM else pm.napm_map()
     mcfg = load_config(profile)
     shape = str(pm.extra.get("workspace_shape", mcfg.workspace_shape))  # as the map was fitted

@@ -10,7 +10,9 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from pipeline.cli import add_force_argument
 from pipeline.mapping.mapfile import PoseMap, load_map
+from study import outputs
 
 APP_ID: Final[str] = "tps_lrcn_teleop"
 GRID_LINES: Final[int] = 7  # grid lines per axis over the user's keypose box
@@ -93,9 +95,11 @@ def log_calibration(pm: PoseMap, out: str | Path) -> Path:
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("map", type=Path, help="map file (dataset/derived/maps/<id>.json)")
     p.add_argument("--out", type=Path, required=True, help=".rrd file to write")
+    add_force_argument(p)
 
 
 def run(args: argparse.Namespace) -> int:
+    outputs.claim_file(args.out, "pipeline viz calibration", force=args.force, inputs=[args.map])
     out = log_calibration(load_map(args.map), args.out)
     print(f"viz calibration: {out}")
     return 0

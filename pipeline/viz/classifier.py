@@ -14,7 +14,9 @@ import rerun.blueprint as rrb
 from pipeline.classify.data import load_hands
 from pipeline.classify.modelfile import load_model
 from pipeline.classify.streaming import predict_episode
+from pipeline.cli import add_force_argument
 from pipeline.errors import UserError
+from study import outputs
 
 APP_ID: Final[str] = "tps_lrcn_teleop"
 
@@ -80,9 +82,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, required=True, help="output .rrd")
     p.add_argument("--device", choices=("auto", "cpu", "cuda", "mps"), default="auto",
                    help="where the model runs: auto (CUDA when torch sees it), cpu, cuda, mps")
+    add_force_argument(p)
 
 
 def run(args: argparse.Namespace) -> int:
+    outputs.claim_file(args.out, "pipeline predict", force=args.force,
+                       inputs=[args.model, args.hands])
     data = load_hands(args.hands)
     if args.first_episode:
         if data.index.empty:

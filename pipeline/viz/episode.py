@@ -10,10 +10,12 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from pipeline.cli import add_force_argument
 from pipeline.episode import UNKNOWN, open_episode
 from pipeline.errors import UserError
 from pipeline.hands import CropConfig, crop_hand
 from pipeline.kinect import BONES, JOINT
+from study import outputs
 
 APP_ID: Final[str] = "tps_lrcn_teleop"
 
@@ -96,9 +98,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("episode", type=Path, help="episode .mcap")
     p.add_argument("--out", type=Path, required=True, help="output .rrd")
     p.add_argument("--every", type=int, default=1, help="log one frame in N")
+    add_force_argument(p)
 
 
 def run(args: argparse.Namespace) -> int:
+    outputs.claim_file(args.out, "pipeline viz episode", force=args.force, inputs=[args.episode])
     out = log_episode(args.episode, args.out, every=max(args.every, 1))
     print(f"viz: {out} (open with `rerun {out}`)")
     return 0
