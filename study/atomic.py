@@ -10,9 +10,12 @@ removed by the next write of the same target.
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import functools
 import json
 import os
 import shutil
+import sys
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -67,8 +70,13 @@ def atomic_dir(target: str | os.PathLike[str]) -> Iterator[Path]:
         if writers:  # the folder keeps its marker across the swap
             outputs.write_marker(tmp, writers)
         _mark_if_claimed(target.parent)
+        if target.is_dir() and not target.is_symlink() and _exchange(tmp, target):
+            shutil.rmtree(tmp, ignore_errors=True)  # tmp now holds the previous folder
+            return
         old = None
         if target.exists():
+            # a kill between these two renames leaves the previous folder at ``old``: the
+            # next write of ``target`` puts it back (remove_stale_temporaries)
             old = target.with_name(f".{target.name}.old-{os.getpid()}")
             os.replace(target, old)
         os.replace(tmp, target)
@@ -79,23 +87,45 @@ def atomic_dir(target: str | os.PathLike[str]) -> Iterator[Path]:
         raise
 
 
+_RENAME_EXCHANGE = 2
+_AT_FDCWD = -100
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap two paths in one step with Linux's ``renameat2(RENAME_EXCHANGE)``.
+
+    Python's ``os`` has no exchanging rename, and two ``os.replace`` calls leave a moment in
+    which ``b`` does not exist; returns False where the call is unavailable (another OS, an
+    old kernel, a file system without it), and the caller falls back to two renames.
+    """
+    libc = _libc()
+    if libc is None:
+        return False
+    rc = libc.renameat2(_AT_FDCWD, os.fsencode(a), _AT_FDCWD, os.fsencode(b), _RENAME_EXCHANGE)
+    return rc == 0
+
+
+@functools.cache
+def _libc() -> Any:
+    if sys.platform != "linux":
+        return None
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.renameat2.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p,
+                                   ctypes.c_uint]
+        return libc
+    except (OSError, AttributeError):
+        return None
+
+
 def _tmp_prefix(target: Path) -> str:
     return f".{target.name}.tmp-{os.getpid()}-"
 
 
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except (PermissionError, OverflowError):
-        return True
-    return True
-
-
 def remove_stale_temporaries(target: str | os.PathLike[str]) -> list[str]:
     """Remove the temporary files and folders of ``target`` left by writers that were killed
-    (their process is gone); returns their names."""
+    (their process is gone), putting back a previous folder that a kill left aside; returns
+    their names."""
     target = Path(target)
     removed: list[str] = []
     try:
@@ -108,7 +138,11 @@ def remove_stale_temporaries(target: str | os.PathLike[str]) -> list[str]:
             if not entry.name.startswith(head):
                 continue
             pid = entry.name[len(head):].split("-", 1)[0]
-            if not pid.isdigit() or _pid_alive(int(pid)):
+            if not pid.isdigit() or outputs.pid_alive(int(pid)):
+                continue
+            if tag == "old" and not os.path.lexists(target):
+                os.replace(entry, target)  # killed mid-swap: the previous folder comes back
+                removed.append(entry.name)
                 continue
             if entry.is_dir() and not entry.is_symlink():
                 shutil.rmtree(entry, ignore_errors=True)

@@ -98,10 +98,25 @@ def read_marker(folder: str | os.PathLike[str]) -> set[str] | None:
     return {str(c) for c in by} if isinstance(by, list) else None
 
 
+def pid_alive(pid: int) -> bool:
+    """Whether a process ``pid`` exists (the owner of a temporary file, say)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError):
+        return True
+    return True
+
+
 def write_marker(folder: str | os.PathLike[str], commands: Iterable[str]) -> None:
     """Record ``commands`` (with those already recorded) in ``folder``'s marker."""
     folder = Path(folder)
     names = sorted((read_marker(folder) or set()) | set(commands))
+    for stale in folder.glob(f"{MARKER}.tmp-*"):  # of a killed writer
+        pid = stale.name.rsplit("-", 1)[-1]
+        if pid.isdigit() and not pid_alive(int(pid)):
+            stale.unlink(missing_ok=True)
     tmp = folder / f"{MARKER}.tmp-{os.getpid()}"
     tmp.write_text(json.dumps({"format": MARKER_FORMAT, "written_by": names}) + "\n")
     os.replace(tmp, folder / MARKER)

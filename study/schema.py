@@ -10,7 +10,6 @@ DataFrames or raise :class:`study.errors.UserError` naming the file, the row and
 from __future__ import annotations
 
 import csv
-import json
 import math
 import re
 from pathlib import Path
@@ -21,6 +20,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from study.errors import UserError
 from study.ids import ID_FORM, ID_RE, check_participant_id, is_id
+from study.jsonio import read_json
 from study.vocabulary import (
     ATOMIC_MOVES,
     EXPECTED_SOURCES,
@@ -52,6 +52,12 @@ LIKERT_FILE: Final[str] = "likert.csv"
 TRIAL_COLUMNS: Final[tuple[str, ...]] = ("task", "mapping", "attempt", "outcome", "duration_s")
 LIKERT_COLUMNS: Final[tuple[str, ...]] = ("mapping", "question", "answer")
 CALIBRATION_RE: Final[re.Pattern[str]] = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]{0,63}\.mcap")
+#: Numbers in the CSV files are plain ASCII decimals: Python's int() and float() also take
+#: "1_000", Arabic-Indic or full-width digits, "inf" and "nan", which no spreadsheet writes
+#: and which would hide a typo; matched in full (a trailing newline is refused too).
+INTEGER_RE: Final[re.Pattern[str]] = re.compile(r"[-+]?[0-9]{1,18}")
+NUMBER_RE: Final[re.Pattern[str]] = re.compile(
+    r"[-+]?(?:[0-9]{1,30}(?:\.[0-9]{0,30})?|\.[0-9]{1,30})(?:[eE][-+]?[0-9]{1,3})?")
 
 
 class ParticipantInfo(BaseModel):
@@ -59,7 +65,7 @@ class ParticipantInfo(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
-    schema_version: Literal[1] = SCHEMA_VERSION
+    schema_version: Literal[1] = SCHEMA_VERSION  # the JSON integer 1 (not 1.0, not true)
     id: str  # a study.ids id, equal to the folder name
     source: Literal["real", "simulated", "example"]  # study.vocabulary.SOURCES
     # Where the data comes from: a citation, a lab protocol, or the simulator and its seed.
@@ -71,6 +77,13 @@ class ParticipantInfo(BaseModel):
     # Optional calibration recording in this folder (an MCAP episode of kind "calibration").
     calibration: str | None = None
     notes: str = ""
+
+    @field_validator("schema_version", mode="before")
+    @classmethod
+    def _version(cls, v: Any) -> Any:
+        if type(v) is not int:  # pydantic's lax mode would take 1.0 and true for 1
+            raise ValueError(f"must be the integer {SCHEMA_VERSION}")
+        return v
 
     @field_validator("id")
     @classmethod
@@ -105,10 +118,7 @@ def read_participant_json(path: Path) -> ParticipantInfo:
     """Parse and validate ``participant.json``."""
     if not path.is_file():
         raise UserError(f"{path}: missing (every participant folder needs {PARTICIPANT_FILE})")
-    try:
-        raw = json.loads(path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise UserError(f"{path}: not valid JSON ({exc})") from None
+    raw = read_json(path)  # bounded: size, nesting depth, number length; UTF-8; no NaN
     if not isinstance(raw, dict):
         raise UserError(f"{path}: expected a JSON object")
     try:
@@ -152,15 +162,18 @@ def _read_rows(path: Path, columns: tuple[str, ...]) -> list[dict[str, str]]:
     return rows
 
 
+def _plain_int(raw: str) -> int | None:
+    """``raw`` as an integer if it is a plain ASCII decimal integer, else None."""
+    return int(raw) if INTEGER_RE.fullmatch(raw) else None
+
+
 def _int_in(path: Path, row: dict[str, str], col: str, allowed: tuple[int, ...],
             rule: str, what: str) -> int:
     raw = row[col]
-    try:
-        value = int(raw)
-    except ValueError:
-        value = None
+    value = _plain_int(raw)
     if value is None or value not in allowed:
-        raise UserError(f"{path} row {row['_row']}: {col} must be {what}, got {raw!r} [{rule}]")
+        raise UserError(f"{path} row {row['_row']}: {col} must be {what}, got {raw[:40]!r} "
+                        f"[{rule}]")
     return value
 
 
@@ -173,6 +186,9 @@ def _word_in(path: Path, row: dict[str, str], col: str, allowed: tuple[str, ...]
     return raw
 
 
+_NON_FINITE: Final[frozenset[str]] = frozenset({"inf", "infinity", "nan"})
+
+
 def _duration(path: Path, row: dict[str, str], outcome: str) -> float:
     raw = row["duration_s"]
     if raw == "":
@@ -180,11 +196,12 @@ def _duration(path: Path, row: dict[str, str], outcome: str) -> float:
             raise UserError(f"{path} row {row['_row']}: a success needs its duration_s "
                             "(seconds) [duration-required]")
         return math.nan  # the paper does not time failed attempts
-    try:
-        value = float(raw)
-    except ValueError:
-        raise UserError(f"{path} row {row['_row']}: duration_s must be a number of seconds, "
-                        f"got {raw!r} [duration-number]") from None
+    # inf and nan are numbers to float(), refused below as not finite
+    if NUMBER_RE.fullmatch(raw) is None and raw.lstrip("+-").lower() not in _NON_FINITE:
+        raise UserError(f"{path} row {row['_row']}: duration_s must be a number of seconds "
+                        f"written with the digits 0-9 (e.g. 12.5), got {raw[:40]!r} "
+                        "[duration-number]")
+    value = float(raw)
     if not math.isfinite(value) or value <= 0:
         raise UserError(f"{path} row {row['_row']}: duration_s must be a finite number > 0, "
                         f"got {raw!r} [duration-positive]")
@@ -203,13 +220,10 @@ def read_trials(path: Path) -> pd.DataFrame:
     for row in rows:
         task = _int_in(path, row, "task", TASKS, "task", "a task number 1-5")
         mapping = _word_in(path, row, "mapping", MAPPINGS, "mapping")
-        try:
-            attempt = int(row["attempt"])
-        except ValueError:
-            attempt = 0
+        attempt = _plain_int(row["attempt"]) or 0
         if attempt < 1:
             raise UserError(f"{path} row {row['_row']}: attempt must be an integer 1-"
-                            f"{MAX_ATTEMPTS}, got {row['attempt']!r} [attempt]")
+                            f"{MAX_ATTEMPTS}, got {row['attempt'][:40]!r} [attempt]")
         outcome = _word_in(path, row, "outcome", OUTCOMES, "outcome")
         recs.append({"task": task, "mapping": mapping, "attempt": attempt, "outcome": outcome,
                      "duration_s": _duration(path, row, outcome), "rowno": int(row["_row"])})
