@@ -25,7 +25,7 @@ MAX_JSON_DEPTH: Final[int] = 64
 MAX_NUMBER_DIGITS: Final[int] = 40
 
 _STRING_OR_BRACKET = re.compile(r'"(?:[^"\\]|\\.)*"|[\[\]{}]', re.S)
-_LONG_NUMBER = re.compile(r"\d{%d,}" % (MAX_NUMBER_DIGITS + 1))
+_LONG_NUMBER = re.compile(rf"\d{{{MAX_NUMBER_DIGITS + 1},}}")
 _STRING = re.compile(r'"(?:[^"\\]|\\.)*"', re.S)
 
 

@@ -175,8 +175,9 @@ def claim_file(path: str | os.PathLike[str], command: str, *, force: bool = Fals
 
     A file that exists is replaced only with ``force``; an input or a folder is never
     replaced, nor a file inside a data root unless ``data_root_ok`` (``import``, whose
-    documented output folder is ``dataset/recordings``). When the file's folder is new, empty or marked, the folder is
-    claimed too, so that the marker records this command beside the others writing there.
+    documented output folder is ``dataset/recordings``). When the file's folder is new,
+    empty or marked, the folder is claimed too, so that the marker records this command
+    beside the others writing there.
     """
     given = Path(path)
     real = _real(given)
