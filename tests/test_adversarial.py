@@ -247,7 +247,8 @@ def test_kill_9_participant_add(tmp_path):
 def test_kill_9_grid(tmp_path):
     hands = make_hands(tmp_path / "hands", people=2, episodes=2, frames=40)
     prof = tiny_profile(tmp_path / "tiny.json", protocols=["episode"])
-    args = ["pipeline", "grid", "--profile", str(prof), "--hands", str(hands), "--scheduler", "inline", "--no-progress", "--work", str(tmp_path / "work"),
+    args = ["pipeline", "grid", "--profile", str(prof), "--hands", str(hands), "--scheduler",
+            "inline", "--no-progress", "--work", str(tmp_path / "work"),
             "--tables", str(tmp_path / "tables"), "--models", str(tmp_path / "models"),
             "--paper-exact"]
     assert run(*args).returncode == 0, "the first grid run"
