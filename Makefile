@@ -81,8 +81,8 @@ STAGES := SYNTH=$(ENTRY),pipeline.synth.cli INGEST=$(ENTRY),pipeline.ingest \
   BENCH_TELEOP=bench/teleop.py BENCH_IMPORT=bench/import.py BENCH_SIMULATE=bench/simulate.py \
   BENCH_PERCEPTION=bench/perception.py BENCH_HAND_ADAPT=bench/hand_adapt.py \
   BENCH_CV_CEILING=bench/cv_ceiling.py
-PROJECT_PY := $(shell find $(wildcard pipeline analysis study bench notebooks) -name '*.py' \
-  -not -path '*/__pycache__/*')
+PROJECT_PY := $(shell find $(wildcard pipeline analysis study bench notebooks) -name '[!.]*.py' \
+  -not -path '*/__pycache__/*' -not -path '*/.*')
 $(DEPS_MK): tools/deps.py Makefile $(PROJECT_PY)
 	@$(PYTHON3) tools/deps.py --out $@ $(STAGES)
 include $(DEPS_MK)
@@ -109,7 +109,7 @@ all: $(INSTALLED) $(ALL_TARGETS) notices ## Run every stage on PROFILE (default 
 
 # The suite runs make itself: the variables exported to recipes (EPISODES, PROFILE, ...) must
 # not reach those nested runs as if a user had set them.
-TEST_UNSET := EPISODES PROFILE SEED ID FROM REPLACE JOBS
+TEST_UNSET := EPISODES EPISODES_ARG CALIBRATION_ARG PROFILE SEED ID FROM REPLACE JOBS
 # Two workers (pytest-xdist), whole modules per worker so module fixtures are built once
 # (606 s in one process -> 462-479 s on 2 cores, measured).
 test: $(INSTALLED) ## Install and run the test suite

@@ -1,9 +1,10 @@
 # Study data, statistics, figures, notebook and report (analysis/; docs/study.md).
 #
 # The report gathers the other stages' artifacts. Those that are final targets of their mk
-# files (listed in ALL_TARGETS) become prerequisites through secondary expansion, so the
-# report is rendered after them; those that already exist are prerequisites too, so the
-# report re-renders when they change.
+# files (listed in ALL_TARGETS) are prerequisites, so the report is rendered after them: this
+# file is included last, so ALL_TARGETS already holds every other stage's targets when the
+# rules below are read (no secondary expansion: it would expand file names a second time).
+# Those that already exist are prerequisites too, so the report re-renders when they change.
 
 PARTICIPANTS := $(DATA)/participants
 SIM_PARTICIPANTS := $(DERIVED)/simulated/participants
@@ -13,10 +14,22 @@ STUDY_REPORT := $(REPORTS)/study_report.html
 STUDY_NOTEBOOK := $(REPORTS)/notebooks/study_analysis.html
 CLF_SUMMARY := $(REPORTS)/tables/classifier_summary.json
 
-# The participant roots themselves are prerequisites: adding or removing a participant
-# changes the folder's mtime even when the copied files are older than the report.
-PARTICIPANT_INPUTS := $(wildcard $(PARTICIPANTS)) $(wildcard $(PARTICIPANTS)/*/*) \
-  $(wildcard $(SIM_PARTICIPANTS)) $(wildcard $(SIM_PARTICIPANTS)/*/*)
+# The real participants are a list file (mk/vars.mk): each participant folder and each file
+# in it with its size and time (names starting with '.' skipped), read by the shell, so
+# adding, removing or changing a participant re-runs the statistics and no file name becomes
+# Make text. The simulated participants are written by the simulation stage, whose targets
+# (cohort.json last) are prerequisites.
+PARTICIPANT_LIST := $(DERIVED)/participants.list
+PARTICIPANT_PRINTS = if [ -d $(PARTICIPANTS) ]; then find -L $(PARTICIPANTS) -mindepth 1 \
+  -maxdepth 2 -name '.*' -prune -o -type d -printf '%P/\n' -o -printf '%P %s %T@\n'; fi \
+  | LC_ALL=C sort
+PARTICIPANT_LIST_TEXT := $(shell { $(PARTICIPANT_PRINTS); } 2>/dev/null)
+ifneq ($(strip $(file <$(PARTICIPANT_LIST))),$(strip $(PARTICIPANT_LIST_TEXT)))
+$(PARTICIPANT_LIST): FORCE
+endif
+$(PARTICIPANT_LIST):
+	+@$(if $(touching),$(call write_list,$(PARTICIPANT_PRINTS)))
+	@$(call write_list,$(PARTICIPANT_PRINTS))
 STATS_OUT := $(addprefix $(STUDY_STATS)/,participants.json summary.json paired.json \
   likert.json paper.json paper_vs_run.json config.json outcomes.csv likert_answers.csv)
 # Artifacts of the classifier, mapping and simulation stages that the report shows.
@@ -32,22 +45,26 @@ RUN_INFO_TEXT := {"dataset": "$(if $(USER_DATA),user,synthetic)", "calibration":
   n,$(NOTICES),"$(subst ",',$(call notice_text,$(n)))",) null], "skipped_stages": [$(foreach \
   n,$(NOTICES),"$(firstword $(subst :, ,$(n)))",) null]}
 ifneq ($(strip $(file <$(RUN_INFO))),$(strip $(RUN_INFO_TEXT)))
-$(shell mkdir -p $(DERIVED))
-$(file >$(RUN_INFO),$(RUN_INFO_TEXT))
+$(RUN_INFO): FORCE
 endif
+# The text reaches the shell through the environment, never pasted into the recipe.
+$(RUN_INFO): export RUN_INFO_TEXT := $(RUN_INFO_TEXT)
+$(RUN_INFO):
+	+@$(if $(touching),$(call write_list,printf '%s\n' "$$RUN_INFO_TEXT"))
+	@$(call write_list,printf '%s\n' "$$RUN_INFO_TEXT")
 
 ## Participant id for `make participant`
 ID ?=
 ## Folder to copy the participant from, for `make participant`
 FROM ?=
-## Set to 1 to replace an existing participant, for `make participant`
+## Set to 1 (or yes) to replace an existing participant, for `make participant`
 REPLACE ?=
+$(call check_bool,REPLACE,$(REPLACE))
+$(call check_dash,FROM,$(FROM),path)
 export ID FROM REPLACE
 
-.SECONDEXPANSION:
-
-$(STATS_OUT) &: $(PARTICIPANT_INPUTS) $(STATS_SRC) $(wildcard $(CLF_SUMMARY)) $(RUN_INFO) \
-    $$(filter $(CLF_SUMMARY) $(DERIVED)/simulated/%,$$(ALL_TARGETS)) | $(INSTALLED)
+$(STATS_OUT) &: $(PARTICIPANT_LIST) $(STATS_SRC) $(wildcard $(CLF_SUMMARY)) $(RUN_INFO) \
+    $(filter $(CLF_SUMMARY) $(DERIVED)/simulated/%,$(ALL_TARGETS)) | $(INSTALLED)
 	$(PY) -m analysis stats --real $(PARTICIPANTS) --simulated $(SIM_PARTICIPANTS) \
 	  --classifier $(CLF_SUMMARY) --run-info $(RUN_INFO) --out $(STUDY_STATS)
 
@@ -55,8 +72,8 @@ $(STUDY_FIGURES): $(STATS_OUT) $(FIGURES_SRC) | $(INSTALLED)
 	$(PY) -m analysis figures --stats $(STUDY_STATS) --out $(@D)
 
 $(STUDY_REPORT): $(STATS_OUT) $(STUDY_FIGURES) $(REPORT_SRC) $(RUN_INFO) \
-    $(wildcard $(REPORT_ARTIFACTS)) $$(filter $(REPORT_ARTIFACTS),$$(ALL_TARGETS)) | $(INSTALLED)
-	$(PY) -m analysis report --reports $(REPORTS) --run-info $(RUN_INFO) --out $@
+    $(wildcard $(REPORT_ARTIFACTS)) $(filter $(REPORT_ARTIFACTS),$(ALL_TARGETS)) | $(INSTALLED)
+	$(PY) -m analysis report --reports $(REPORTS) --run-info $(RUN_INFO) --out $@ --force
 
 # Executed copy of the jupytext notebook; written under a temporary name, then renamed.
 $(STUDY_NOTEBOOK): notebooks/study_analysis.py $(NB_STUDY_SRC) $(STATS_OUT) $(STUDY_FIGURES) \
@@ -74,11 +91,12 @@ report: $(STUDY_REPORT) ## The study report reports/study_report.html (re-render
 study-notebook: $(STUDY_NOTEBOOK) ## Execute notebooks/study_analysis.py into reports/notebooks/
 
 # ID is checked by Make first (one line, exit 2); ID and FROM reach the command only through
-# the environment, quoted, so no value can run a shell command.
+# the environment, quoted and joined to their options (--id=, --from=), so no value can run
+# a shell command or be taken for an option. REPLACE is a boolean (mk/vars.mk).
 participant: $(INSTALLED) ## Add a participant: make participant ID=p6 FROM=folder [REPLACE=1]
 	$(if $(and $(ID),$(FROM)),,$(error usage: make participant ID=<id> FROM=<folder> [REPLACE=1]))
 	$(call check_word,ID,$(ID))
-	$(PY) -m analysis participant add --id "$$ID" --from "$$FROM" \
-	  --root $(PARTICIPANTS) $${REPLACE:+--replace}
+	$(PY) -m analysis participant add --id="$$ID" --from="$$FROM" \
+	  --root $(PARTICIPANTS)$(if $(call bool,$(REPLACE)), --replace)
 
 ALL_TARGETS += $(STUDY_REPORT) $(STUDY_NOTEBOOK)

@@ -26,7 +26,7 @@ $(SIM_POWER) &: $(SIM_POOL) $(SIM_COHORT) $(POWER_SRC) $(PROFILE_FILE) | $(INSTA
 # One attempt of the simulation's first participant (the command's default).
 $(SIM_RRD): $(SIMULATE_SRC) $(PROFILE_FILE) $(SIM_MODEL) | $(INSTALLED)
 	$(PY) -m pipeline simulate trial --task 3 --mapping TPS-PM --profile "$$PROFILE" \
-	  --seed "$$SEED" --classifier $(SIM_MODEL) --rrd $@
+	  --seed "$$SEED" --classifier $(SIM_MODEL) --rrd $@ --force
 
 .PHONY: simulate simulate-power simulate-rerun
 simulate: $(SIM_COHORT) ## Simulate the default cohort (dataset/derived/simulated/participants)

@@ -10,15 +10,17 @@ TELEOP_RUNS := $(foreach m,tps napm,$(TELEOP_OUT)/replay_$(m).mcap)
 TELEOP_ALL := $(TELEOP_RUNS) $(foreach m,tps napm,$(TELEOP_OUT)/replay_$(m).latency.json \
   $(TELEOP_OUT)/replay_$(m).summary.json $(REPORTS)/rrd/teleop_$(m).rrd)
 
-# One run per map; the bag, its two JSON files and the rerun log are written together. The
-# episode files go to the command through a file and xargs, never through a shell string.
+# One run per map; the bag, its two JSON files and the rerun log are written together (with
+# --force: Make owns these files). The episode files go to the command through a file and
+# xargs, never through a shell string; each starts with ./ or / (LIST_EPISODES), since after
+# --replay no `--` can mark where the options end.
 $(TELEOP_OUT)/replay_%.mcap $(TELEOP_OUT)/replay_%.latency.json \
   $(TELEOP_OUT)/replay_%.summary.json $(REPORTS)/rrd/teleop_%.rrd: \
   $(TELEOP_INPUTS) $(TELEOP_SRC) $(PROFILE_FILE) | $(INSTALLED)
 	$(LIST_EPISODES) > $(DERIVED)/.teleop-$*-files
 	xargs -0 -a $(DERIVED)/.teleop-$*-files $(PY) -m pipeline teleop --maps $(MAPS) \
 	  --classifier $(TELEOP_MODEL) --mapping $* --profile "$$PROFILE" --skip-unmapped \
-	  --rrd $(REPORTS)/rrd/teleop_$*.rrd --out $(TELEOP_OUT)/replay_$*.mcap --replay
+	  --rrd $(REPORTS)/rrd/teleop_$*.rrd --out $(TELEOP_OUT)/replay_$*.mcap --force --replay
 	rm -f $(DERIVED)/.teleop-$*-files
 
 teleop: $(TELEOP_RUNS) ## Replay the first episode through TPS-PM and NA-PM (reports/teleop, reports/rrd)
