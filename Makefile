@@ -80,7 +80,7 @@ STAGES := SYNTH=$(ENTRY),pipeline.synth.cli INGEST=$(ENTRY),pipeline.ingest \
   BENCH_INGEST=bench/ingest.py BENCH_CLASSIFIER=bench/classifier.py BENCH_TPS=bench/tps.py \
   BENCH_TELEOP=bench/teleop.py BENCH_IMPORT=bench/import.py BENCH_SIMULATE=bench/simulate.py \
   BENCH_PERCEPTION=bench/perception.py BENCH_HAND_ADAPT=bench/hand_adapt.py \
-  BENCH_CV_CEILING=bench/cv_ceiling.py
+  BENCH_CV_CEILING=bench/cv_ceiling.py BENCH_ADVERSARIAL=bench/adversarial.py
 PROJECT_PY := $(shell find $(wildcard pipeline analysis study bench notebooks) -name '[!.]*.py' \
   -not -path '*/__pycache__/*' -not -path '*/.*')
 $(DEPS_MK): tools/deps.py Makefile $(PROJECT_PY)
@@ -114,6 +114,13 @@ TEST_UNSET := EPISODES EPISODES_ARG CALIBRATION_ARG PROFILE SEED ID FROM REPLACE
 # (606 s in one process -> 462-479 s on 2 cores, measured).
 test: $(INSTALLED) ## Install and run the test suite
 	env $(addprefix -u ,$(TEST_UNSET)) $(PY) -m pytest -n 2 --dist loadscope
+
+# Hostile input replayed against every command (a scratch project and a scratch copy of the
+# repository in a temporary folder; nothing here is touched).
+bench/results/adversarial.json: $(BENCH_ADVERSARIAL_SRC) tests/_fixtures_import.py \
+    tests/_fixtures_data.py | $(INSTALLED)
+	$(PY) bench/adversarial.py --out $@
+BENCH_TARGETS += bench/results/adversarial.json
 
 bench: $(INSTALLED) $(BENCH_TARGETS) ## Run the benchmarks (figures in bench/results/*.json)
 

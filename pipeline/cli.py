@@ -7,6 +7,7 @@ import importlib
 import signal
 import sys
 from collections.abc import Callable, Sequence
+from typing import NoReturn
 
 from pipeline.errors import EXIT_USER_ERROR, UserError
 from study import outputs
@@ -21,7 +22,7 @@ def run_commands(prog: str, description: str, commands: dict[str, str],
     that ``--help`` and light commands do not pay for torch or rerun imports.
     """
     argv = list(sys.argv[1:] if argv is None else argv)
-    parser = argparse.ArgumentParser(prog=prog, description=description)
+    parser = OneLineParser(prog=prog, description=description)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     wanted = argv[0] if argv and not argv[0].startswith("-") else None
     for name, module_path in commands.items():
@@ -38,6 +39,15 @@ def run_commands(prog: str, description: str, commands: dict[str, str],
         parser.print_help()
         return EXIT_USER_ERROR
     return guarded(args._run, args)
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are one line and exit code 2, like every other
+    refusal (argparse prints the usage block first)."""
+
+    def error(self, message: str) -> NoReturn:
+        print(f"error: {self.prog}: {message} (see {self.prog} --help)", file=sys.stderr)
+        sys.exit(EXIT_USER_ERROR)
 
 
 def guarded(fn: Callable[[argparse.Namespace], int | None], args: argparse.Namespace) -> int:
