@@ -175,9 +175,9 @@ def claim_file(path: str | os.PathLike[str], command: str, *, force: bool = Fals
 
     A file that exists is replaced only with ``force``; an input or a folder is never
     replaced, nor a file inside a data root unless ``data_root_ok`` (``import``, whose
-    documented output folder is ``dataset/recordings``). When the file's folder is new,
-    empty or marked, the folder is claimed too, so that the marker records this command
-    beside the others writing there.
+    documented output folder is ``dataset/recordings``; such a folder is never marked). When
+    the file's folder is new, empty or marked, the folder is claimed too, so that the marker
+    records this command beside the others writing there.
     """
     given = Path(path)
     real = _real(given)
@@ -193,6 +193,8 @@ def claim_file(path: str | os.PathLike[str], command: str, *, force: bool = Fals
             raise UserError(f"{flag} {given}: exists; pass --force to replace it, or choose "
                             "another file name")
     parent = real.parent
+    if data_root_ok:  # a recording: its folder is the user's, not an output folder
+        return given
     if not parent.exists() or not _entries(parent) or read_marker(parent) is not None:
         _claimed.setdefault(parent, set()).add(command)
     return given
