@@ -11,17 +11,26 @@ Reading validates everything a later stage relies on and raises :class:`EpisodeE
 from __future__ import annotations
 
 import bisect
+import contextlib
+import dataclasses
+import io
 import os
-from collections.abc import Iterator
+import struct
+import zlib
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Final
 
+import lz4.frame
 import numpy as np
-from mcap.exceptions import McapError
+import zstandard
+from mcap.data_stream import ReadDataStream
+from mcap.exceptions import EndOfFile, McapError
 from mcap.reader import SeekingReader
-from mcap.records import Channel, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader
+from mcap.records import Channel, Chunk, McapRecord, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader, breakup_chunk
+from mcap_ros2._vendor.rosidl_adapter.parser import InvalidSpecification, InvalidValue
 from mcap_ros2.decoder import DecoderFactory
 
 from pipeline import rosmsg
@@ -57,7 +66,17 @@ REQUIRED_TOPICS: Final[dict[str, tuple[str, ...]]] = {
     "calibration": (TOPIC_JOINTS, TOPIC_KEYPOSE),
 }
 DEPTH_ENCODINGS: Final[tuple[str, ...]] = ("16UC1", "32FC1")
-MAX_SIDE: Final[int] = 8192  # largest depth image side accepted, pixels
+#: Largest depth image side accepted, pixels: by the reader (camera info) and by every import
+#: decoder before it decodes (raw image headers, PNG headers, .mkv streams).
+MAX_SIDE: Final[int] = 8192
+#: Frame rates an episode may declare (metadata ``fps``; ``import --fps``), frames per second.
+MIN_FPS: Final[float] = 0.1
+MAX_FPS: Final[float] = 1000.0
+#: Stamps the writer accepts: 0 up to the int32 seconds of builtin_interfaces/Time, ns.
+MAX_STAMP_NS: Final[int] = 2**31 * 1_000_000_000
+#: Largest decompressed MCAP chunk read, bytes (a chunk holds at least one message; the
+#: largest depth message, MAX_SIDE^2 32FC1, is 256 MiB).
+MAX_CHUNK_BYTES: Final[int] = 1 << 30
 FRAME_ID: Final[str] = "kinect_depth"
 
 UNKNOWN: Final[int] = -1  # label / keypose / hand state of a frame without one
@@ -119,8 +138,9 @@ class EpisodeMeta:
         except ValueError:
             raise EpisodeError(f"{where}: metadata 'episode' has a non-numeric fps, seed or "
                                "n_frames") from None
-        if not np.isfinite(fps) or fps <= 0:
-            raise EpisodeError(f"{where}: metadata fps must be positive, got {rec['fps']}")
+        if not MIN_FPS <= fps <= MAX_FPS:  # NaN fails too
+            raise EpisodeError(f"{where}: metadata fps must be {MIN_FPS:g}-{MAX_FPS:g} frames "
+                               f"per second, got {rec['fps']}")
         kind = rec.get("kind", "hands")
         if kind not in REQUIRED_TOPICS:
             raise EpisodeError(f"{where}: unknown episode kind {kind!r} "
@@ -190,10 +210,10 @@ def check_episode(episode: Episode, where: str = "episode") -> None:
     """Raise :class:`EpisodeError` unless ``episode`` is what a reader would accept.
 
     The writer's side of the reader's rules: the metadata as :meth:`EpisodeMeta.from_record`
-    checks it, strictly increasing stamps, (T, 25, 3) joints without infinities, depth
-    frames of the intrinsics' size, labels in {-1, 0, 1}, prompts in -1..16, SDK hand states
-    in -1..4, and the
-    streams the episode's kind requires.
+    checks it, strictly increasing stamps of 0 to 2^31 s, (T, 25, 3) joints without
+    infinities, intrinsics of 1-MAX_SIDE pixels a side with a finite K, depth frames of the
+    intrinsics' size, labels in {-1, 0, 1}, prompts in -1..16, SDK hand states in -1..4, and
+    the streams the episode's kind requires.
     """
     meta = EpisodeMeta.from_record(episode.meta.to_record(), where)
     n = len(episode)
@@ -206,6 +226,9 @@ def check_episode(episode: Episode, where: str = "episode") -> None:
     if (np.diff(stamps) <= 0).any():
         i = int(np.argmax(np.diff(stamps) <= 0)) + 1
         raise EpisodeError(f"{where}: stamps_ns go backwards or repeat at frame {i}")
+    if stamps[0] < 0 or stamps[-1] >= MAX_STAMP_NS:
+        raise EpisodeError(f"{where}: stamps_ns {int(stamps[0])}-{int(stamps[-1])} outside "
+                           f"0-{MAX_STAMP_NS} ns (builtin_interfaces/Time: int32 seconds)")
     joints = np.asarray(episode.joints)
     if joints.shape != (n, N_JOINTS, 3):
         raise EpisodeError(f"{where}: joints have shape {joints.shape}, expected ({n}, "
@@ -215,6 +238,13 @@ def check_episode(episode: Episode, where: str = "episode") -> None:
                            "must be NaN)")
     if episode.depth_mm is not None:
         intr = episode.intrinsics
+        k = (intr.fx, intr.fy, intr.cx, intr.cy)
+        if not (0 < intr.width <= MAX_SIDE and 0 < intr.height <= MAX_SIDE):
+            raise EpisodeError(f"{where}: intrinsics are {intr.width}x{intr.height}, expected "
+                               f"1-{MAX_SIDE} pixels a side")
+        if not (np.all(np.isfinite(k)) and intr.fx > 0 and intr.fy > 0):
+            raise EpisodeError(f"{where}: intrinsics are not a valid pinhole camera "
+                               f"(fx, fy, cx, cy = {k})")
         depth = episode.depth_mm
         if depth.dtype != np.uint16 or depth.shape != (n, intr.height, intr.width):
             raise EpisodeError(f"{where}: depth_mm is {depth.dtype} {depth.shape}, expected "
@@ -413,20 +443,29 @@ class EpisodeReader:
                     continue
                 dec = decoders.get(channel.id)
                 if dec is None:
-                    dec = factory.decoder_for(channel.message_encoding,
-                                              scan.schemas.get(channel.schema_id))
+                    try:
+                        dec = _decoder(factory, channel, scan.schemas.get(channel.schema_id))
+                    except _Damaged as exc:
+                        raise EpisodeError(f"{self.path}: corrupt MCAP: the schema of "
+                                           f"{channel.topic} does not parse ({exc})") from None
                     if dec is None:
                         raise EpisodeError(f"{self.path}: cannot decode {channel.topic} "
                                            f"(encoding {channel.message_encoding!r})")
                     decoders[channel.id] = dec
+                at = f"{channel.topic} at t={record.log_time / 1e9:.6f}s"
                 try:
                     msg = dec(record.data)
-                except Exception as exc:  # malformed CDR for its own schema
-                    raise EpisodeError(f"{self.path}: message on {channel.topic} at "
-                                       f"t={record.log_time / 1e9:.6f}s does not decode as "
+                except _DECODE_ERRORS as exc:  # malformed CDR for its own schema
+                    raise EpisodeError(f"{self.path}: message on {at} does not decode as "
                                        f"{TOPIC_TYPES[channel.topic]} ({_describe(exc)})"
                                        ) from None
-                yield channel.topic, *self._convert(channel.topic, msg, record.log_time)
+                try:
+                    stamp, value = self._convert(channel.topic, msg, record.log_time)
+                except _DECODE_ERRORS as exc:  # a schema without the type's fields
+                    raise EpisodeError(f"{self.path}: message on {at} does not hold the fields "
+                                       f"of {TOPIC_TYPES[channel.topic]} ({_describe(exc)})"
+                                       ) from None
+                yield channel.topic, stamp, value
         except _Damaged as damaged:
             if not self.salvage:
                 raise EpisodeError(
@@ -441,7 +480,8 @@ class EpisodeReader:
             return rosmsg.stamp_ns(msg.header.stamp), self._joints(msg)
         # std_msgs/UInt8 carries no header: its log time is the frame stamp
         value = int(msg.data)
-        allowed = LABELS if topic == TOPIC_LABEL else PROMPTS
+        allowed = {TOPIC_LABEL: LABELS, TOPIC_KEYPOSE: PROMPTS}.get(topic,
+                                                                   range(len(HAND_STATES)))
         if value not in allowed:
             raise EpisodeError(f"{self.path}: {topic} = {value} at t={log_time / 1e9:.6f}s; "
                                f"expected {allowed[0]}-{allowed[-1]}")
@@ -472,7 +512,8 @@ class EpisodeReader:
         if len(msg.poses) != N_JOINTS:
             raise EpisodeError(f"{self.path}: {TOPIC_JOINTS} has {len(msg.poses)} poses, "
                                f"expected {N_JOINTS} Kinect v2 joints")
-        joints = np.array([(p.position.x, p.position.y, p.position.z) for p in msg.poses])
+        joints = np.array([(p.position.x, p.position.y, p.position.z) for p in msg.poses],
+                          dtype=np.float64)
         if np.isinf(joints).any():
             raise EpisodeError(f"{self.path}: {TOPIC_JOINTS} holds infinite coordinates "
                                "(untracked joints must be NaN)")
@@ -480,6 +521,10 @@ class EpisodeReader:
 
 
 def _describe(exc: BaseException) -> str:
+    if isinstance(exc, MemoryError):  # a damaged length field, read as gigabytes
+        return "a record length beyond the end of the file"
+    if isinstance(exc, struct.error | EOFError | EndOfFile):
+        return "a record cut short: the file ends inside it or one of its lengths is damaged"
     text = str(exc).strip().splitlines()
     return f"{type(exc).__name__}: {text[0]}" if text else type(exc).__name__
 
@@ -521,12 +566,16 @@ def open_episode(path: str | os.PathLike[str], salvage: bool = False,
         raise EpisodeError(f"{path}: no such episode file")
     if path.stat().st_size == 0:
         raise EpisodeError(f"{path}: empty file (expected a ROS 2 MCAP episode)")
-    with open(path, "rb") as fh:
-        if fh.read(8) != b"\x89MCAP0\r\n":
-            raise EpisodeError(f"{path}: not an MCAP file (bad magic bytes)")
+    try:
+        with open(path, "rb") as fh:
+            magic = fh.read(8)
+    except OSError as exc:
+        raise EpisodeError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    if magic != b"\x89MCAP0\r\n":
+        raise EpisodeError(f"{path}: not an MCAP file (bad magic bytes)")
     try:
         meta_rec, topics, info, damage = _read_summary(path)
-    except (McapError, EOFError, ValueError, OSError, IndexError, KeyError) as exc:
+    except (_Damaged, OSError, *_PARSE_ERRORS) as exc:  # an unusable summary: read the records
         meta_rec, topics, info, n_ok, damage = _scan(path, exc)
         if not salvage:
             raise EpisodeError(f"{path}: truncated or corrupt MCAP ({damage}); {n_ok} frames "
@@ -576,9 +625,9 @@ def read_episode(path: str | os.PathLike[str], salvage: bool = False,
 
 def _read_summary(path: Path) -> tuple[dict[str, str] | None, dict[str, str], Any, None]:
     """Metadata, topic -> type and camera info of an intact file, via its summary section."""
-    factory = DecoderFactory()
+    size = path.stat().st_size
     with open(path, "rb") as fh:
-        reader = SeekingReader(fh, validate_crcs=True, decoder_factories=[factory])
+        reader = SeekingReader(fh, validate_crcs=True, record_size_limit=size)
         header = reader.get_header()
         summary = reader.get_summary()
         if summary is None:
@@ -591,10 +640,62 @@ def _read_summary(path: Path) -> tuple[dict[str, str] | None, dict[str, str], An
                     None)
         info = None
         if TOPIC_CAMERA_INFO in topics:
-            for *_, msg in reader.iter_decoded_messages(topics=[TOPIC_CAMERA_INFO]):
-                info = msg
-                break
+            info = _first_camera_info(fh, summary, size, path)
     return meta, topics, info, None
+
+
+def _first_camera_info(fh: Any, summary: Any, size: int, path: Path) -> Any:
+    """The first camera info message, read from its chunk (bounded, :func:`_chunk_records`);
+    a file without chunk indexes is read linearly."""
+    ids = {ch.id for ch in summary.channels.values() if ch.topic == TOPIC_CAMERA_INFO}
+    factory = DecoderFactory()
+    if not summary.chunk_indexes:
+        scan = _LinearPass(path)
+        for ch, record in scan.messages():
+            if ch.id in ids:
+                return _decode_one(factory, ch, scan.schemas.get(ch.schema_id), record)
+        return None
+    for index in sorted(summary.chunk_indexes, key=lambda c: c.message_start_time):
+        if not ids & set(index.message_index_offsets):
+            continue
+        start, length = index.chunk_start_offset, index.chunk_length
+        if not (0 <= start and 9 < length <= size - start):
+            raise _Damaged(f"a chunk index points at bytes {start}-{start + length} of a file "
+                           f"of {size}")
+        fh.seek(start)
+        stream = ReadDataStream(io.BytesIO(fh.read(length)))
+        stream.read(9)  # opcode (1) and record length (8)
+        chunk = Chunk.read(stream)
+        for record in _chunk_records(chunk):
+            if isinstance(record, Message) and record.channel_id in ids:
+                ch = summary.channels[record.channel_id]
+                return _decode_one(factory, ch, summary.schemas.get(ch.schema_id), record)
+    return None
+
+
+def _decode_one(factory: DecoderFactory, channel: Channel, schema: Schema | None,
+                record: Message) -> Any:
+    """One message decoded with its schema; :class:`_Damaged` when either does not parse."""
+    dec = _decoder(factory, channel, schema)
+    if dec is None:
+        raise _Damaged(f"{channel.topic} has no ros2msg schema to decode it with")
+    try:
+        return dec(record.data)
+    except _DECODE_ERRORS as exc:
+        raise _Damaged(f"{channel.topic} does not decode ({_describe(exc)})") from None
+
+
+def _decoder(factory: DecoderFactory, channel: Channel,
+             schema: Schema | None) -> Callable[[bytes], Any] | None:
+    """mcap-ros2-support's decoder of ``channel`` (None for an encoding it does not read);
+    :class:`_Damaged` when the schema text does not parse. The schema parser prints what it
+    rejects on stderr: that stays quiet here, the error says it once."""
+    try:
+        with contextlib.redirect_stderr(io.StringIO()):
+            return factory.decoder_for(channel.message_encoding, schema)
+    except _SCHEMA_ERRORS as exc:
+        name = schema.name if schema is not None else "?"
+        raise _Damaged(f"schema {name!r}: {_describe(exc)}") from None
 
 
 def _scan(path: Path, why: BaseException) -> tuple[dict[str, str] | None, dict[str, str], Any,
@@ -611,8 +712,7 @@ def _scan(path: Path, why: BaseException) -> tuple[dict[str, str] | None, dict[s
             elif ch.topic == TOPIC_JOINTS:
                 n_joints += 1
             elif ch.topic == TOPIC_CAMERA_INFO and info is None:
-                dec = factory.decoder_for(ch.message_encoding, scan.schemas.get(ch.schema_id))
-                info = dec(record.data) if dec else None
+                info = _decode_one(factory, ch, scan.schemas.get(ch.schema_id), record)
     except _Damaged as damaged:
         damage = str(damaged)
     topics = {ch.topic: scan.schemas[ch.schema_id].name for ch in scan.channels.values()
@@ -623,6 +723,56 @@ def _scan(path: Path, why: BaseException) -> tuple[dict[str, str] | None, dict[s
 
 class _Damaged(Exception):
     """The linear pass met a truncated or corrupt record (message: what went wrong)."""
+
+
+#: What the MCAP, zstd and lz4 libraries raise on damaged bytes: mcap's McapError (EndOfFile,
+#: RecordLengthLimitExceeded, ...), its CRCValidationError (a ValueError), struct.error and
+#: EOFError on short reads, zstandard.ZstdError, lz4's RuntimeError, UnicodeDecodeError in
+#: strings, KeyError/IndexError on ids and offsets, OverflowError and MemoryError on length
+#: fields read as gigabytes.
+_PARSE_ERRORS: Final[tuple[type[BaseException], ...]] = (
+    McapError, struct.error, EOFError, zstandard.ZstdError, RuntimeError, ValueError,
+    KeyError, IndexError, TypeError, AttributeError, OverflowError, MemoryError)
+#: What mcap-ros2-support's vendored rosidl parser raises on a damaged schema text: its own
+#: InvalidSpecification/InvalidValue, NameError (an invalid field name), TypeError (an invalid
+#: array size), ValueError, NotImplementedError (a RuntimeError), UnicodeDecodeError.
+_SCHEMA_ERRORS: Final[tuple[type[BaseException], ...]] = (
+    McapError, InvalidSpecification, InvalidValue, NameError, TypeError, ValueError,
+    RuntimeError, KeyError, IndexError, AttributeError, AssertionError)
+#: What decoding a CDR message (mcap-ros2-support) and converting its fields raise on bytes
+#: or a schema that do not fit the message type.
+_DECODE_ERRORS: Final[tuple[type[BaseException], ...]] = (
+    McapError, struct.error, EOFError, ValueError, KeyError, IndexError, TypeError,
+    AttributeError, OverflowError, RuntimeError)
+
+
+def _chunk_records(chunk: Chunk) -> list[McapRecord]:
+    """The records of one chunk, decompressed within its declared size (at most
+    :data:`MAX_CHUNK_BYTES`) and CRC-checked; :class:`_Damaged` otherwise. (The mcap library
+    lets a zstd frame decompress to the size its own header claims, whatever the chunk's.)"""
+    n = chunk.uncompressed_size
+    if n > MAX_CHUNK_BYTES:
+        raise _Damaged(f"a chunk claims {n} bytes uncompressed, more than the "
+                       f"{MAX_CHUNK_BYTES} read")
+    if chunk.compression == "zstd":
+        declared = zstandard.frame_content_size(chunk.data)
+        if declared not in (-1, n):
+            raise _Damaged(f"a zstd chunk holds {declared} bytes, its record says {n}")
+        data = zstandard.ZstdDecompressor().decompress(chunk.data, max_output_size=n)
+    elif chunk.compression == "lz4":
+        lz4d = lz4.frame.LZ4FrameDecompressor()
+        data = lz4d.decompress(chunk.data, max_length=n)
+        if not lz4d.eof:
+            raise _Damaged(f"an lz4 chunk holds more than the {n} bytes its record says")
+    elif chunk.compression == "":
+        data = chunk.data
+    else:
+        raise _Damaged(f"unsupported chunk compression {chunk.compression!r}")
+    if len(data) != n:
+        raise _Damaged(f"a chunk holds {len(data)} bytes, its record says {n}")
+    if chunk.uncompressed_crc != 0 and zlib.crc32(data) != chunk.uncompressed_crc:
+        raise _Damaged("chunk CRC mismatch")
+    return breakup_chunk(dataclasses.replace(chunk, compression="", data=data))
 
 
 class _LinearPass:
@@ -640,30 +790,56 @@ class _LinearPass:
 
     def messages(self) -> Iterator[tuple[Channel, Message]]:
         """(channel, message) in file order; raises :class:`_Damaged` at the damage."""
-        with open(self.path, "rb") as fh:
-            records = StreamReader(fh, validate_crcs=True).records
+        try:
+            fh = open(self.path, "rb")
+            size = os.fstat(fh.fileno()).st_size
+        except OSError as exc:
+            raise EpisodeError(f"{self.path}: cannot read ({exc.strerror or exc})") from None
+        with fh:
+            records = StreamReader(_Bounded(fh, size), validate_crcs=True, emit_chunks=True,
+                                   record_size_limit=size).records
             while True:
                 try:
                     record = next(records)
+                    items = _chunk_records(record) if isinstance(record, Chunk) else [record]
                 except StopIteration:
                     return
-                except Exception as exc:  # any failure to parse is damage to the stream
+                except _PARSE_ERRORS as exc:  # any failure to parse is damage to the stream
                     raise _Damaged(_describe(exc)) from None
-                if isinstance(record, Schema):
-                    self.schemas[record.id] = record
-                elif isinstance(record, Channel):
-                    self.channels[record.id] = record
-                elif isinstance(record, Metadata) and record.name == METADATA_NAME:
-                    self.metadata = record.metadata
-                elif isinstance(record, Message) and record.channel_id in self.channels:
-                    yield self.channels[record.channel_id], record
+                for item in items:
+                    if isinstance(item, Schema):
+                        self.schemas[item.id] = item
+                    elif isinstance(item, Channel):
+                        self.channels[item.id] = item
+                    elif isinstance(item, Metadata) and item.name == METADATA_NAME:
+                        self.metadata = item.metadata
+                    elif isinstance(item, Message) and item.channel_id in self.channels:
+                        yield self.channels[item.channel_id], item
+
+
+class _Bounded:
+    """A file read front to back that never reads past its end, so that a damaged length
+    field cannot make the MCAP reader allocate more than the file holds."""
+
+    def __init__(self, fh: Any, size: int):
+        self._fh, self._left = fh, size
+
+    def read(self, n: int = -1) -> bytes:
+        data = self._fh.read(self._left if n is None or n < 0 else min(n, self._left))
+        self._left -= len(data)
+        return data
 
 
 def _intrinsics(info: Any, path: Path) -> Intrinsics:
-    k = list(info.k)
-    if not (0 < info.width <= MAX_SIDE and 0 < info.height <= MAX_SIDE):
-        raise EpisodeError(f"{path}: camera_info is {info.width}x{info.height}, expected a "
+    try:
+        k = [float(v) for v in info.k]
+        width, height = int(info.width), int(info.height)
+    except _DECODE_ERRORS:  # a schema without the type's fields
+        raise EpisodeError(f"{path}: {TOPIC_CAMERA_INFO} does not hold the size and K of a "
+                           f"{TOPIC_TYPES[TOPIC_CAMERA_INFO]}") from None
+    if not (0 < width <= MAX_SIDE and 0 < height <= MAX_SIDE):
+        raise EpisodeError(f"{path}: camera_info is {width}x{height}, expected a "
                            f"depth image size of 1-{MAX_SIDE} pixels a side")
     if len(k) != 9 or not np.all(np.isfinite(k)) or k[0] <= 0 or k[4] <= 0:
         raise EpisodeError(f"{path}: camera_info K is not a valid pinhole matrix: {k}")
-    return Intrinsics(fx=k[0], fy=k[4], cx=k[2], cy=k[5], width=info.width, height=info.height)
+    return Intrinsics(fx=k[0], fy=k[4], cx=k[2], cy=k[5], width=width, height=height)

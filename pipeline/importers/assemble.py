@@ -8,6 +8,7 @@ with ``force``).
 
 from __future__ import annotations
 
+import math
 import os
 import time
 from collections.abc import Sequence
@@ -18,6 +19,8 @@ from typing import Any
 import numpy as np
 
 from pipeline.episode import (
+    MAX_FPS,
+    MIN_FPS,
     UNKNOWN,
     Episode,
     EpisodeMeta,
@@ -42,6 +45,10 @@ from pipeline.kinect import Intrinsics
 from study import outputs
 
 KINDS = ("hands", "calibration")
+#: --depth-unit: metres per raw unit of mono16 depth, (0, MAX_DEPTH_UNIT_M]
+MAX_DEPTH_UNIT_M = 1.0
+#: --body-time-offset: at most this many seconds either way (about 11.6 days)
+MAX_TIME_OFFSET_S = 1e6
 
 
 @dataclass
@@ -76,6 +83,29 @@ class Depth:
     intrinsics: Intrinsics
     source: str
     extra: dict[str, str] = field(default_factory=dict)
+
+
+def check_options(opts: ImportOptions) -> None:
+    """The numeric options within their documented ranges (one line naming the flag)."""
+    if opts.kind not in KINDS:
+        raise ImportFailure(f"--kind {opts.kind!r}: expected one of {', '.join(KINDS)}")
+    if opts.fps is not None and not MIN_FPS <= opts.fps <= MAX_FPS:  # NaN fails too
+        raise ImportFailure(f"--fps {opts.fps}: expected a frame rate of {MIN_FPS:g}-"
+                            f"{MAX_FPS:g} frames per second")
+    unit = opts.depth_unit_m
+    if unit is not None and not (0 < unit <= MAX_DEPTH_UNIT_M):
+        raise ImportFailure(f"--depth-unit {unit}: expected metres per depth unit, more than 0 "
+                            f"and at most {MAX_DEPTH_UNIT_M:g} (0.001 for millimetres)")
+    offset = opts.body_time_offset
+    if offset is not None and offset != "start":
+        try:
+            seconds = float(offset)
+        except ValueError:
+            raise ImportFailure(f"--body-time-offset {offset!r}: expected seconds or 'start'"
+                                ) from None
+        if not (math.isfinite(seconds) and abs(seconds) <= MAX_TIME_OFFSET_S):
+            raise ImportFailure(f"--body-time-offset {offset!r}: expected seconds between "
+                                f"-{MAX_TIME_OFFSET_S:g} and {MAX_TIME_OFFSET_S:g}, or 'start'")
 
 
 def target_path(out: Path, opts: ImportOptions, sources: list[Path]) -> Path:
@@ -138,8 +168,14 @@ def _depth_unit(bag: Bag, depth_topic: str) -> float:
     if topic is None:
         return 0.001
     msg = bag.first(topic)
-    value = float(getattr(msg, "data", 0.001))
-    return value if np.isfinite(value) and value > 0 else 0.001
+    try:
+        value = float(getattr(msg, "data", 0.001))
+    except (TypeError, ValueError):
+        value = math.nan
+    if not 0 < value <= MAX_DEPTH_UNIT_M:
+        raise ImportFailure(f"{bag.name}: {topic} = {getattr(msg, 'data', None)!r} is not a "
+                            f"depth unit (0-{MAX_DEPTH_UNIT_M:g} m); give one with --depth-unit")
+    return value
 
 
 def body_from_bag(bag: Bag, opts: ImportOptions) -> BodyStream | None:
@@ -169,15 +205,13 @@ def _align(body: BodyStream, first_frame_ns: int, offset: str | None) -> BodyStr
     if offset is None or offset == "start":
         shift = start
     else:
-        try:
-            seconds = float(offset)
-        except ValueError:
-            raise ImportFailure(f"--body-time-offset {offset!r}: expected seconds or 'start'"
-                                ) from None
-        if not np.isfinite(seconds):
-            raise ImportFailure(f"--body-time-offset {offset!r}: expected finite seconds")
+        seconds = float(offset)  # in range: check_options
         # a source without a clock counts from the first depth frame, then the offset
         shift = int(round(seconds * 1e9)) + (0 if body.clock else start)
+    first, last = int(body.stamps_ns[0]) + shift, int(body.stamps_ns[-1]) + shift
+    if first < 0 or last >= 2**63:
+        raise ImportFailure(f"--body-time-offset {offset}: moves the body stream "
+                            f"({body.source}) outside 0-2^63 ns")
     return BodyStream(body.source, body.stamps_ns + shift, body.joints, body.hand_state,
                       body.clock)
 
@@ -185,8 +219,7 @@ def _align(body: BodyStream, first_frame_ns: int, offset: str | None) -> BodyStr
 def import_recording(sources: list[Path], out: Path, opts: ImportOptions) -> dict[str, Any]:
     """Import ``sources`` (one recording) as ``out/<participant>_<episode>.mcap``."""
     t_start = time.perf_counter()
-    if opts.kind not in KINDS:
-        raise ImportFailure(f"--kind {opts.kind!r}: expected one of {', '.join(KINDS)}")
+    check_options(opts)
     target = target_path(out, opts, [Path(s) for s in sources])
     if not sources:
         raise ImportFailure("import: no recording given")
@@ -252,9 +285,13 @@ def _import(bag: Bag | None, sources: list[Path], target: Path, opts: ImportOpti
     if opts.kind == "calibration" and labels is None:
         raise ImportFailure(f"{name}: a calibration episode needs the keypose prompts "
                             "(--labels-topic or --labels-csv)")
-    fps = opts.fps if opts.fps else round(1e9 / frame_period_ns(stamps), 3)
-    if not np.isfinite(fps) or fps <= 0:
-        raise ImportFailure(f"--fps {fps}: expected a positive frame rate")
+    if opts.fps is not None:
+        fps = opts.fps
+    else:
+        fps = round(1e9 / frame_period_ns(stamps), 3)
+        if not MIN_FPS <= fps <= MAX_FPS:
+            raise ImportFailure(f"{name}: the frames' stamps give a frame rate of {fps:g}, "
+                                f"outside {MIN_FPS:g}-{MAX_FPS:g}; give the rate with --fps")
     extra = {"source": ", ".join(s.name for s in sources), "body_source": Path(body.source
                                                                               .split(":")[0]).name}
     if depth is not None:

@@ -9,7 +9,6 @@ camera space. Joint tables and coordinate conversions: :mod:`pipeline.importers.
 
 from __future__ import annotations
 
-import json
 from collections import Counter
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -19,9 +18,11 @@ from typing import Any, Final
 import numpy as np
 
 from pipeline.episode import UNKNOWN
+from pipeline.errors import UserError
 from pipeline.importers import ImportFailure
 from pipeline.importers.joints import K4ABT_NAMES, N_K4ABT, k4abt_to_kinect2, untracked_to_nan
 from pipeline.kinect import FPS, N_JOINTS
+from study.jsonio import read_json
 
 FORMATS: Final[tuple[str, ...]] = ("kinect2-json", "ntu-skeleton", "k4abt-json")
 _ADD: Final[int] = 0  # visualization_msgs/Marker ADD (DELETE / DELETEALL carry no joints)
@@ -46,6 +47,9 @@ class BodyStream:
     def __post_init__(self) -> None:
         if len(self.stamps_ns) == 0:
             raise ImportFailure(f"{self.source}: holds no body frames")
+        if self.stamps_ns.min() < 0:
+            raise ImportFailure(f"{self.source}: body frame times before 1970 (negative "
+                                "stamps)")
         order = np.argsort(self.stamps_ns, kind="stable")
         stamps = self.stamps_ns[order]
         keep = np.r_[True, np.diff(stamps) > 0]  # a repeated stamp keeps its first frame
@@ -72,11 +76,19 @@ def _pick_body(ids: Iterable[Any], wanted: str | None, source: str) -> Any:
 
 
 def _load_json(path: Path) -> Any:
+    """A body file through the bounded JSON reader (:func:`study.jsonio.read_json`)."""
     try:
-        return json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ImportFailure(f"{path}: not a readable JSON body file ({type(exc).__name__})"
-                            ) from None
+        return read_json(path)
+    except UserError as exc:
+        why = str(exc).removeprefix(f"{path}: ")
+        raise ImportFailure(f"{path}: not a readable JSON body file ({why})") from None
+
+
+def _stamps(values: list[int], source: str) -> np.ndarray:
+    """(N,) int64 ns; a time beyond int64 nanoseconds (year 2262) is refused."""
+    if values and not all(0 <= v < 2**63 for v in values):
+        raise ImportFailure(f"{source}: body frame times outside 0-2^63 ns (1970-2262)")
+    return np.array(values, np.int64)
 
 
 def read_body_file(path: str | Path, fmt: str | None = None,
@@ -126,11 +138,11 @@ def kinect2_json(data: Any, source: str, body_id: str | None = None) -> BodyStre
             if "record_timestamp" in b:
                 stamps.append(int(round((float(b.get("record_startime", 0))
                                          + float(b["record_timestamp"])) * 1e6)))
-    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+    except (KeyError, TypeError, ValueError, AttributeError, OverflowError) as exc:
         raise ImportFailure(f"{source}: not a Kinect v2 body frame list ({type(exc).__name__}: "
                             f"{exc})") from None
     clock = len(stamps) == len(joints)
-    return BodyStream(source, np.array(stamps, np.int64) if clock else _frame_clock(len(joints)),
+    return BodyStream(source, _stamps(stamps, source) if clock else _frame_clock(len(joints)),
                       untracked_to_nan(np.array(joints)), np.array(states, np.int8), clock)
 
 
@@ -204,10 +216,10 @@ def k4abt_json(data: Any, source: str, body_id: str | None = None) -> BodyStream
                 raise ImportFailure(f"{source}: a body has joint_positions of shape "
                                     f"{pos.shape}, expected ({N_K4ABT}, 3)")
             joints.append(k4abt_to_kinect2(pos, unit_m=0.001))
-    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+    except (KeyError, TypeError, ValueError, AttributeError, OverflowError) as exc:
         raise ImportFailure(f"{source}: not a k4abt body tracking JSON ({type(exc).__name__}: "
                             f"{exc})") from None
-    return BodyStream(source, np.array(stamps, np.int64), untracked_to_nan(np.array(joints)))
+    return BodyStream(source, _stamps(stamps, source), untracked_to_nan(np.array(joints)))
 
 
 def marker_arrays(messages: Iterable[tuple[int, Any]], source: str,

@@ -7,16 +7,23 @@ order (``is_bigendian``), rows padded to ``step``. ``sensor_msgs/CompressedImage
 float32 depthParam[2]) and a PNG; the PNG holds millimetres for ``16UC1`` and quantised
 inverse depth for ``32FC1`` (``d = depthParam[0] / (v - depthParam[1])``, 0 = no reading).
 Readings beyond 65.535 m do not fit the episode's millimetres and count as no reading.
+
+Every decoder checks an image's size before it decodes (at most
+:data:`pipeline.episode.MAX_SIDE` pixels a side, the reader's limit): a raw image's
+width, height and step against its data, a PNG's IHDR header against the limit (and the
+decoded image against its header).
 """
 
 from __future__ import annotations
 
 import struct
+import zlib
 from typing import Any, Final
 
 import cv2
 import numpy as np
 
+from pipeline.episode import MAX_SIDE
 from pipeline.importers import ImportFailure
 from pipeline.kinect import Intrinsics
 
@@ -27,6 +34,24 @@ SUPPORTED: Final[str] = ("sensor_msgs/Image 16UC1 (mm), 32FC1 (m), mono16 (depth
                          "sensor_msgs/CompressedImage '16UC1; compressedDepth png' or "
                          "'32FC1; compressedDepth png'")
 _CONFIG_HEADER = struct.Struct("<iff")  # compressed_depth_image_transport::ConfigHeader
+_PNG_SIGNATURE: Final[bytes] = b"\x89PNG\r\n\x1a\n"
+_PNG_IHDR = struct.Struct(">I4sIIBBBBB")  # length, b"IHDR", width, height, depth, colour, ...
+
+
+def as_bytes(data: Any, where: str) -> np.ndarray:
+    """A message's ``uint8[]`` field (bytes, memoryview, array or list) as a 1-D uint8 array."""
+    try:
+        if isinstance(data, bytes | bytearray | memoryview):
+            return np.frombuffer(data, dtype=np.uint8)
+        arr = np.asarray(data)
+    except (TypeError, ValueError, OverflowError):
+        arr = None
+    if arr is not None and arr.dtype != np.uint8 and arr.dtype.kind in "iu" and (
+            arr.size == 0 or (arr.min() >= 0 and arr.max() <= 255)):
+        arr = arr.astype(np.uint8)  # a list of ints
+    if arr is None or arr.dtype != np.uint8 or arr.ndim != 1:
+        raise ImportFailure(f"{where}: image data is not a byte array")
+    return np.ascontiguousarray(arr)
 
 
 def metres_to_mm(metres: np.ndarray) -> np.ndarray:
@@ -47,8 +72,11 @@ def image_to_mm(msg: Any, where: str, depth_unit_m: float = 0.001) -> np.ndarray
                             f"{SUPPORTED})")
     h, w, step = int(msg.height), int(msg.width), int(msg.step)
     itemsize = 4 if enc == "32FC1" else 2
-    data = np.asarray(msg.data, dtype=np.uint8)
-    if h <= 0 or w <= 0 or step < w * itemsize or step % itemsize or data.size != step * h:
+    if not (0 < w <= MAX_SIDE and 0 < h <= MAX_SIDE):
+        raise ImportFailure(f"{where}: {enc} image is {w}x{h}, expected 1-{MAX_SIDE} pixels a "
+                            "side")
+    data = as_bytes(msg.data, where)
+    if step < w * itemsize or step % itemsize or data.size != step * h:
         raise ImportFailure(f"{where}: {enc} image {w}x{h} with step {step} does not match its "
                             f"{data.size} data bytes")
     order = ">" if msg.is_bigendian else "<"
@@ -69,20 +97,74 @@ def compressed_to_mm(msg: Any, where: str) -> np.ndarray:
     if codec is None or base not in ("16UC1", "32FC1") or codec not in ("", "png"):
         raise ImportFailure(f"{where}: compressed depth format {fmt!r} is not supported "
                             f"(supported: {SUPPORTED})")
-    data = np.asarray(msg.data, dtype=np.uint8)
+    data = as_bytes(msg.data, where)
     if data.size <= _CONFIG_HEADER.size:
         raise ImportFailure(f"{where}: compressedDepth message of {data.size} bytes is too short "
                             "for its 12-byte header and PNG")
     _, quant_a, quant_b = _CONFIG_HEADER.unpack(data[:_CONFIG_HEADER.size].tobytes())
-    png = cv2.imdecode(data[_CONFIG_HEADER.size:], cv2.IMREAD_UNCHANGED)
-    if png is None or png.dtype != np.uint16 or png.ndim != 2:
-        raise ImportFailure(f"{where}: compressedDepth payload is not a 16-bit one-channel PNG")
+    png = decode_png16(data[_CONFIG_HEADER.size:], f"{where}: compressedDepth payload")
     if base == "16UC1":
         return png
     inv = png.astype(np.float64)
     with np.errstate(divide="ignore", invalid="ignore"):
         metres = np.where(png > 0, quant_a / (inv - quant_b), np.nan)
     return metres_to_mm(metres)
+
+
+def png_size(data: np.ndarray | bytes, where: str) -> tuple[int, int]:
+    """(width, height) from a PNG's IHDR header, checked against :data:`MAX_SIDE`, for a
+    16-bit one-channel (greyscale) image: read before anything is decoded."""
+    data = as_bytes(data, where)
+    head = data[:8 + _PNG_IHDR.size].tobytes()
+    if len(head) < 8 + _PNG_IHDR.size or not head.startswith(_PNG_SIGNATURE):
+        raise ImportFailure(f"{where}: not a PNG (no PNG signature and IHDR header)")
+    length, tag, w, h, bits, colour, *_ = _PNG_IHDR.unpack(head[8:])
+    if tag != b"IHDR" or length != 13:
+        raise ImportFailure(f"{where}: PNG does not start with its IHDR header")
+    if not (0 < w <= MAX_SIDE and 0 < h <= MAX_SIDE):
+        raise ImportFailure(f"{where}: PNG header says {w}x{h}, expected 1-{MAX_SIDE} pixels a "
+                            "side")
+    if bits != 16 or colour != 0:
+        raise ImportFailure(f"{where}: PNG of bit depth {bits}, colour type {colour}; expected "
+                            "a 16-bit one-channel (greyscale) PNG")
+    return w, h
+
+
+def _check_png_chunks(data: np.ndarray, where: str) -> None:
+    """Every chunk of a PNG complete and matching its CRC, up to IEND (so that a damaged or
+    truncated PNG is refused here, before libpng reports it on stderr)."""
+    buf, pos = memoryview(data), 8  # slices of a memoryview copy nothing
+    while pos + 12 <= len(buf):
+        length, tag = struct.unpack_from(">I4s", buf, pos)
+        end = pos + 12 + length
+        if end > len(buf):
+            break
+        if zlib.crc32(buf[pos + 4:end - 4]) != struct.unpack_from(">I", buf, end - 4)[0]:
+            raise ImportFailure(f"{where}: PNG chunk {tag!r} at byte {pos} fails its CRC "
+                                "(damaged)")
+        if tag == b"IEND":
+            return
+        pos = end
+    raise ImportFailure(f"{where}: PNG ends before its IEND chunk (truncated)")
+
+
+def decode_png16(data: np.ndarray | bytes, where: str) -> np.ndarray:
+    """A 16-bit one-channel PNG -> (H, W) uint16; its header is checked first
+    (:func:`png_size`), then its chunks' CRCs, and the decoded image must be the size the
+    header said."""
+    data = as_bytes(data, where)
+    w, h = png_size(data, where)
+    _check_png_chunks(data, where)
+    try:
+        img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
+    except cv2.error as exc:
+        raise ImportFailure(f"{where}: PNG does not decode ({str(exc).strip().splitlines()[-1]})"
+                            ) from None
+    if img is None or img.dtype != np.uint16 or img.shape != (h, w):
+        got = "nothing" if img is None else f"{img.dtype} {img.shape}"
+        raise ImportFailure(f"{where}: PNG does not decode to the 16-bit one-channel {w}x{h} "
+                            f"image its header says (got {got})")
+    return img
 
 
 def encode_compressed_depth(depth: np.ndarray, base: str = "16UC1", depth_max_m: float = 10.0,

@@ -7,11 +7,16 @@ recording's ``K4A_START_OFFSET_NS``; device time = block time + offset, the cloc
 made mode-specific as the Azure Kinect SDK does (``transformation_get_mode_specific_
 camera_calibration``): the raw parameters are normalised to the 1024 x 1024 sensor, the
 depth mode crops it.
+
+Sizes are checked before anything is decoded: the track's width and height (at most
+:data:`pipeline.episode.MAX_SIDE` a side), each block's size against them, and the frames
+held together against the file's size (raw frames are stored as they are, so a track that
+decodes to more than the file holds is not a k4arecorder recording).
 """
 
 from __future__ import annotations
 
-import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Final
@@ -19,8 +24,10 @@ from typing import Any, Final
 import av
 import numpy as np
 
+from pipeline.episode import MAX_SIDE
 from pipeline.importers import ImportFailure
 from pipeline.kinect import Intrinsics
+from study.jsonio import parse_json, read_json_object
 
 #: depth mode -> (binned calibration resolution, crop offset, output resolution), from the
 #: Azure Kinect SDK's mode table
@@ -51,8 +58,11 @@ def depth_intrinsics(calibration: dict[str, Any], mode: str, where: str) -> Intr
         cams = calibration["CalibrationInformation"]["Cameras"]
         cam = next(c for c in cams if c.get("Purpose") == "CALIBRATION_CameraPurposeDepth")
         cx, cy, fx, fy = (float(v) for v in cam["Intrinsics"]["ModelParameters"][:4])
-    except (KeyError, TypeError, ValueError, StopIteration):
+    except (KeyError, TypeError, ValueError, AttributeError, StopIteration):
         raise ImportFailure(f"{where}: calibration has no depth camera intrinsics") from None
+    if not (all(math.isfinite(v) for v in (cx, cy, fx, fy)) and fx > 0 and fy > 0):
+        raise ImportFailure(f"{where}: calibration's depth intrinsics are not a valid pinhole "
+                            f"camera (cx, cy, fx, fy = {cx}, {cy}, {fx}, {fy})")
     (bw, bh), (ox, oy), (w, h) = DEPTH_MODES[mode]
     return Intrinsics(fx=fx * bw, fy=fy * bh, cx=cx * bw - ox - 0.5, cy=cy * bh - oy - 0.5,
                       width=w, height=h)
@@ -63,63 +73,80 @@ def read_mkv_depth(path: str | Path, calibration: str | Path | None = None) -> M
     path = Path(path)
     try:
         container = av.open(str(path))
-    except (av.FFmpegError, OSError) as exc:
+    except (av.FFmpegError, OSError, UnicodeDecodeError) as exc:
         raise ImportFailure(f"{path}: not a readable Matroska file ({exc})") from None
-    with container:
-        depth = next((s for s in container.streams.video
-                      if s.metadata.get("title") == "DEPTH" or "K4A_DEPTH_TRACK" in s.metadata),
-                     None)
-        if depth is None:
-            titles = ", ".join(s.metadata.get("title", s.type) for s in container.streams)
-            raise ImportFailure(f"{path}: no Azure Kinect DEPTH track (tracks: {titles})")
-        tag = depth.codec_context.codec_tag
-        if tag != "b16g":
-            raise ImportFailure(f"{path}: depth track codec {tag!r} is not supported "
-                                "(supported: b16g, big-endian uint16 mm)")
-        mode = depth.metadata.get("K4A_DEPTH_MODE", "NFOV_UNBINNED")
-        calib = _calibration(container, path, calibration)
-        intr = depth_intrinsics(calib, mode, str(path))
-        w, h = depth.codec_context.width, depth.codec_context.height
-        if (w, h) != (intr.width, intr.height):
-            raise ImportFailure(f"{path}: depth track is {w}x{h}, mode {mode} is "
-                                f"{intr.width}x{intr.height}")
-        offset = int(container.metadata.get("K4A_START_OFFSET_NS", "0"))
-        stamps, frames = [], []
-        try:
-            for pkt in container.demux(depth):
-                if pkt.size == 0 or pkt.pts is None:  # the demuxer's end-of-stream packet
-                    continue
-                raw = bytes(pkt)
-                if len(raw) != w * h * 2:
-                    raise ImportFailure(f"{path}: depth frame at pts {pkt.pts} has {len(raw)} "
-                                        f"bytes, expected {w * h * 2}")
-                stamps.append(int(round(float(pkt.pts * pkt.time_base) * 1e9)) + offset)
-                frames.append(np.frombuffer(raw, dtype=">u2").reshape(h, w).astype("<u2"))
-        except av.FFmpegError as exc:
-            raise ImportFailure(f"{path}: damaged depth track ({exc})") from None
+    try:
+        with container:
+            return _read_depth(container, path, calibration)
+    except (av.FFmpegError, UnicodeDecodeError) as exc:  # FFmpeg's errors on a damaged file
+        raise ImportFailure(f"{path}: damaged Matroska file ({exc})") from None
+
+
+def _read_depth(container: Any, path: Path, calibration: str | Path | None) -> MkvDepth:
+    depth = next((s for s in container.streams.video
+                  if s.metadata.get("title") == "DEPTH" or "K4A_DEPTH_TRACK" in s.metadata),
+                 None)
+    if depth is None:
+        titles = ", ".join(s.metadata.get("title", s.type) for s in container.streams)
+        raise ImportFailure(f"{path}: no Azure Kinect DEPTH track (tracks: {titles})")
+    tag = depth.codec_context.codec_tag
+    if tag != "b16g":
+        raise ImportFailure(f"{path}: depth track codec {tag!r} is not supported "
+                            "(supported: b16g, big-endian uint16 mm)")
+    w, h = depth.codec_context.width, depth.codec_context.height
+    if not (0 < w <= MAX_SIDE and 0 < h <= MAX_SIDE):
+        raise ImportFailure(f"{path}: depth track is {w}x{h}, expected 1-{MAX_SIDE} pixels a "
+                            "side")
+    mode = depth.metadata.get("K4A_DEPTH_MODE", "NFOV_UNBINNED")
+    calib = _calibration(container, path, calibration)
+    intr = depth_intrinsics(calib, mode, str(path))
+    if (w, h) != (intr.width, intr.height):
+        raise ImportFailure(f"{path}: depth track is {w}x{h}, mode {mode} is "
+                            f"{intr.width}x{intr.height}")
+    offset_text = container.metadata.get("K4A_START_OFFSET_NS", "0")
+    try:
+        offset = int(offset_text)
+    except ValueError:
+        offset = None
+    if offset is None or not 0 <= offset < 2**62:
+        raise ImportFailure(f"{path}: K4A_START_OFFSET_NS {offset_text[:40]!r} is not a time "
+                            "in nanoseconds")
+    frame_bytes, budget = w * h * 2, path.stat().st_size
+    stamps, frames = [], []
+    for pkt in container.demux(depth):
+        if pkt.size == 0 or pkt.pts is None:  # the demuxer's end-of-stream packet
+            continue
+        if pkt.size != frame_bytes:
+            raise ImportFailure(f"{path}: depth frame at pts {pkt.pts} has {pkt.size} bytes, "
+                                f"expected {frame_bytes}")
+        budget -= frame_bytes
+        if budget < 0:
+            raise ImportFailure(f"{path}: the depth track holds more than the file's "
+                                f"{path.stat().st_size} bytes ({len(frames) + 1} frames of "
+                                f"{w}x{h}); k4arecorder stores depth frames uncompressed")
+        ns = int(round(float(pkt.pts * pkt.time_base) * 1e9)) + offset
+        if not 0 <= ns < 2**63:
+            raise ImportFailure(f"{path}: depth frame at pts {pkt.pts} has a time outside "
+                                "0-2^63 ns")
+        stamps.append(ns)
+        frames.append(np.frombuffer(bytes(pkt), dtype=">u2").reshape(h, w).astype("<u2"))
     if not frames:
         raise ImportFailure(f"{path}: the DEPTH track holds no frames")
     return MkvDepth(np.array(stamps, np.int64), frames, intr, mode)
 
 
 def _calibration(container: Any, path: Path, given: str | Path | None) -> dict[str, Any]:
-    text = None
     if given is not None:
-        try:
-            text = Path(given).read_text()
-        except (OSError, UnicodeDecodeError) as exc:
-            raise ImportFailure(f"{given}: cannot read the calibration ({exc})") from None
-    else:
-        att = next((s for s in container.streams if s.type == "attachment"
-                    and s.name == "calibration.json"), None)
-        if att is not None:
-            text = bytes(att.data).decode("utf-8", "replace")
-        elif (path.parent / "calibration.json").is_file():
-            text = (path.parent / "calibration.json").read_text()
-    if text is None:
-        raise ImportFailure(f"{path}: no calibration.json attached or beside it; give one with "
-                            "--calibration")
-    try:
-        return json.loads(text.rstrip("\x00"))
-    except json.JSONDecodeError:
-        raise ImportFailure(f"{path}: calibration is not valid JSON") from None
+        return read_json_object(given)
+    att = next((s for s in container.streams if s.type == "attachment"
+                and s.name == "calibration.json"), None)
+    if att is not None:
+        where = f"{path}: attached calibration.json"
+        data = parse_json(bytes(att.data).decode("utf-8", "replace").rstrip("\x00"), where)
+        if not isinstance(data, dict):
+            raise ImportFailure(f"{where}: expected a JSON object at the top level")
+        return data
+    if (path.parent / "calibration.json").is_file():
+        return read_json_object(path.parent / "calibration.json")
+    raise ImportFailure(f"{path}: no calibration.json attached or beside it; give one with "
+                        "--calibration")
