@@ -83,9 +83,16 @@ STAGES := SYNTH=$(ENTRY),pipeline.synth.cli INGEST=$(ENTRY),pipeline.ingest \
   BENCH_CV_CEILING=bench/cv_ceiling.py BENCH_ADVERSARIAL=bench/adversarial.py
 PROJECT_PY := $(shell find $(wildcard pipeline analysis study bench notebooks) -name '[!.]*.py' \
   -not -path '*/__pycache__/*' -not -path '*/.*')
+# A dry run or a question (make -n, make -q) writes nothing, and Make would remake an included
+# makefile even then: there the prerequisites are computed in memory instead.
+ifneq ($(findstring n,$(filter-out --%,$(firstword $(MAKEFLAGS))))$(findstring \
+  q,$(filter-out --%,$(firstword $(MAKEFLAGS)))),)
+$(eval $(subst ;;,$(newline),$(shell $(PYTHON3) tools/deps.py --stdout $(STAGES))))
+else
 $(DEPS_MK): tools/deps.py Makefile $(PROJECT_PY)
 	@$(PYTHON3) tools/deps.py --out $@ $(STAGES)
 include $(DEPS_MK)
+endif
 
 # Stage order: data -> classifier -> mapping -> teleop -> simulation -> study report.
 include mk/data.mk mk/classifier.mk mk/mapping.mk mk/teleop.mk mk/simulate.mk mk/report.mk

@@ -72,7 +72,7 @@ def test_touching_one_source_makes_exactly_its_dependents_out_of_date(tree, sour
 
 
 def test_prerequisites_are_the_import_closure(tree):
-    make(tree, "-q", "help")  # writes .deps/stages.mk
+    make(tree, "help")  # writes .deps/stages.mk (a dry run or -q computes it in memory)
     deps = (tree / ".deps" / "stages.mk").read_text()
     ingest = deps.split("INGEST_SRC :=")[1].split("_SRC :=")[0]
     for f in ("pipeline/rosmsg.py", "pipeline/profiles/__init__.py", "pipeline/ingest.py",

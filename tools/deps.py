@@ -148,7 +148,11 @@ def stage_sources(root: Path, starts: list[str]) -> list[str]:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("stages", nargs="+", metavar="NAME=ROOT[,ROOT...]")
-    ap.add_argument("--out", type=Path, required=True, help="the .mk file to write")
+    out = ap.add_mutually_exclusive_group(required=True)
+    out.add_argument("--out", type=Path, help="the .mk file to write")
+    out.add_argument("--stdout", action="store_true",
+                     help="print the assignments on one line, separated by ';;' (for Make's "
+                          "$(shell), which joins lines)")
     ap.add_argument("--root", type=Path, default=Path("."), help="repository root")
     args = ap.parse_args(argv)
     root = args.root.resolve()
@@ -159,7 +163,10 @@ def main(argv: list[str] | None = None) -> int:
             print(f"error: {spec!r}: expected NAME=ROOT[,ROOT...]", file=sys.stderr)
             return 2
         srcs = stage_sources(root, roots.split(","))
-        lines.append(f"{name}_SRC := " + " \\\n  ".join(srcs))
+        lines.append(f"{name}_SRC := " + (" " if args.stdout else " \\\n  ").join(srcs))
+    if args.stdout:
+        print(";;".join(lines[1:]))
+        return 0
     args.out.parent.mkdir(parents=True, exist_ok=True)
     tmp = args.out.with_name(f".{args.out.name}.tmp")
     tmp.write_text("\n".join(lines) + "\n", encoding="utf-8")
