@@ -8,7 +8,6 @@ manifest ``reports/figures/study_figures.json`` (what was drawn, what was not an
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 from typing import Any, Final
 
@@ -24,6 +23,7 @@ from analysis.participants import natural_key  # noqa: E402
 from pipeline.atomic import atomic_path, write_json  # noqa: E402
 from pipeline.errors import UserError  # noqa: E402
 from study import outputs
+from study.jsonio import read_json
 
 COLORS: Final[dict[str, str]] = {"NA-PM": "#4C72B0", "TPS-PM": "#DD8452"}
 MARKERS: Final[dict[str, str]] = {"NA-PM": "o", "TPS-PM": "s"}
@@ -163,7 +163,7 @@ def make_figures(stats_dir: Path, out_dir: Path) -> dict[str, Any]:
                             "first")
     out = pd.read_csv(need[0])
     likert = pd.read_csv(need[1])
-    info = json.loads(need[2].read_text())
+    info = read_json(need[2])
     figures, skipped = [], []
     for source in schema.SOURCES:
         o = out[out["source"] == source]

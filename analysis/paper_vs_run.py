@@ -9,11 +9,12 @@ report renders the record as it is.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any, Final
 
 from analysis import schema
+from study.errors import UserError
+from study.jsonio import read_json
 
 COLUMNS: Final[tuple[str, ...]] = ("quantity", "paper", "this_run", "agreement", "source")
 
@@ -31,9 +32,9 @@ def read_classifier_summary(path: Path | None) -> tuple[dict[str, Any] | None, s
     if path is None or not path.is_file():
         return None, "missing (run make grid)"
     try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError) as exc:
-        return None, f"unreadable {path}: {exc}"
+        doc = read_json(path)
+    except UserError as exc:
+        return None, f"unreadable {exc}"
     if not isinstance(doc, dict) or not isinstance(doc.get("protocols"), dict):
         return None, f"{path}: no 'protocols' record"
     return doc, ""
@@ -115,8 +116,8 @@ def dataset_words(run_info: Path | None) -> str:
     run: Any = None
     if run_info is not None and run_info.is_file():
         try:
-            run = json.loads(run_info.read_text(encoding="utf-8"))
-        except (OSError, ValueError):
+            run = read_json(run_info)
+        except UserError:
             run = None
     if not isinstance(run, dict):
         return "data of this run (no run record)"

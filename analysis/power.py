@@ -22,7 +22,6 @@ solver, as in :func:`analysis.stats.power_analysis`).
 from __future__ import annotations
 
 import argparse
-import json
 import math
 from pathlib import Path
 from typing import Any, Final
@@ -36,6 +35,7 @@ from pipeline.atomic import atomic_path, write_json
 from pipeline.errors import UserError
 from study import outputs
 from study.folders import likert_frame, load_root, trials_frame
+from study.jsonio import read_json_object
 from study.vocabulary import NA_PM as NA
 from study.vocabulary import TPS_PM as TPS
 
@@ -207,7 +207,7 @@ def _read_pool(folder: Path, what: str) -> tuple[dict[str, Any], pd.DataFrame]:
     record = folder / "pool.json"
     if not record.is_file():
         raise UserError(f"{record}: no {what} (run `python -m pipeline simulate pool` first)")
-    meta = json.loads(record.read_text(encoding="utf-8"))
+    meta = read_json_object(record)
     people = load_root(folder / "participants", source="simulated")
     if sorted(p.id for p in people) != sorted(meta.get("participants", [])):
         raise UserError(f"{folder}: participant folders differ from {record.name}; expected "

@@ -18,7 +18,7 @@ from typing import Any, Final
 from jinja2 import Environment, FileSystemLoader, StrictUndefined
 
 from analysis.report_sections import Inputs, build_sections
-from analysis.stats import load_reference
+from analysis.stats import load_reference, read_run_info
 from pipeline.atomic import atomic_path
 from pipeline.cli import add_force_argument
 from study import outputs
@@ -28,6 +28,8 @@ TEMPLATES: Final[Path] = Path(__file__).with_name("templates")
 
 def build(reports: Path, run_info: Path | None = None) -> dict[str, Any]:
     """Template context: every section, in order."""
+    if run_info is not None:
+        read_run_info(run_info)  # a bad --run-info is one line, not a report without it
     inp = Inputs(reports, run_info)
     sections = build_sections(inp)
     inputs = (inp.config or {}).get("inputs", {})

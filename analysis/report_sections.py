@@ -11,7 +11,6 @@ X)"; no number is computed here except display formatting.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Final
@@ -21,6 +20,8 @@ import pandas as pd
 from analysis import schema
 from analysis.render import Block, Section, figure, fmt, missing, note, rich, table, text
 from analysis.tables import paper_layout
+from study.errors import UserError
+from study.jsonio import read_json
 
 STATS_MAKE: Final[str] = "study-stats"
 FIGURES_MAKE: Final[str] = "study-figures"
@@ -70,8 +71,8 @@ SIMULATION: Final[tuple[Artifact, ...]] = (
 
 def load_json(path: Path) -> Any | None:
     try:
-        return json.loads(path.read_text(encoding="utf-8")) if path.is_file() else None
-    except (OSError, ValueError):
+        return read_json(path) if path.is_file() else None
+    except UserError:
         return None
 
 
@@ -206,7 +207,7 @@ def artifact_blocks(reports: Path, art: Artifact) -> list[Block]:
         if path.suffix == ".csv":
             return [table(pd.read_csv(path), art.title, where)]
         if path.suffix == ".json":
-            scalars, records = _flatten(json.loads(path.read_text(encoding="utf-8")))
+            scalars, records = _flatten(read_json(path))
             blocks = []
             if scalars:
                 kv = pd.DataFrame([(k, fmt(v, 4)) for k, v in scalars], columns=["key", "value"])
@@ -217,7 +218,7 @@ def artifact_blocks(reports: Path, art: Artifact) -> list[Block]:
             return blocks or [text("(empty)", art.title)]
         if path.suffix == ".png":
             return [figure(path, art.title, where)]
-    except (ValueError, OSError, pd.errors.ParserError, UnicodeDecodeError) as exc:
+    except (ValueError, OSError, pd.errors.ParserError, UnicodeDecodeError, UserError) as exc:
         return [Block("missing", art.title, caption=f"unreadable {where}: {exc}")]
     return [text(f"{where} (not rendered: unknown file type)", art.title)]
 
@@ -566,9 +567,9 @@ def simulation_section(inp: Inputs) -> Section:
     fit = inp.reports / "simulation" / "fit.csv"  # `simulate fit` (pipeline/simulate/fit.py)
     if fit.is_file():
         try:
-            doc = json.loads(fit.with_suffix(".json").read_text(encoding="utf-8"))
+            doc = read_json(fit.with_suffix(".json"))
             world = f"; fitted in the {doc['world']} world"
-        except (OSError, ValueError, KeyError, TypeError):
+        except (UserError, KeyError, TypeError):
             world = ""
         sec.blocks.append(table(pd.read_csv(fit).round(3), "Paper vs simulated: fit on one "
                                 "mapping, predict the other", "median/atm per task; 95% "

@@ -16,10 +16,11 @@ import math
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Final
+from typing import Annotated, Any, Final, Literal
 
 import numpy as np
 import pandas as pd
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from scipy import optimize, stats
 
 from analysis import paper_vs_run, schema
@@ -36,6 +37,7 @@ from analysis.participants import (
 from pipeline.atomic import atomic_path, write_json
 from pipeline.errors import UserError
 from study import outputs
+from study.jsonio import read_json
 
 REFERENCE_FILE: Final[Path] = Path(__file__).with_name("paper_reference.json")
 NA, TPS = schema.MAPPINGS
@@ -52,6 +54,44 @@ class StatsConfig:
     medium_d: float = 0.5  # "medium" standardized effect (Cohen 1988) for the power analysis
     bf_prior_r: float = 0.707  # scale of the JZS Cauchy prior of the Bayes factor (default)
     match_tol: float = 0.05  # a printed 1-decimal value matches x if |x - printed| <= tol
+
+
+Text = Annotated[str, Field(max_length=4096)]
+
+
+class RunInfo(BaseModel):
+    """``run.json``, the run record Make writes (mk/report.mk ``RUN_INFO_TEXT``): which data
+    and profile made the results, and the stages it skipped (each list ends with null)."""
+
+    model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
+
+    dataset: Literal["synthetic", "user"]
+    episodes: Text  # the episodes folder
+    calibration: Text  # the calibration sessions folder
+    profile: Text
+    seed: Text | int
+    skipped: Annotated[list[Text | None], Field(max_length=64)] = []
+    skipped_stages: Annotated[list[Text | None], Field(max_length=64)] = []
+
+
+def read_run_info(path: Path) -> dict[str, Any]:
+    """``--run-info``: the run record, read within study.jsonio's bounds and checked against
+    :class:`RunInfo`; anything else is one UserError line naming the file."""
+    try:
+        raw = read_json(path)
+    except UserError as exc:
+        raise UserError(f"--run-info {exc}") from None
+    if not isinstance(raw, dict):
+        raise UserError(f"--run-info {path}: expected a JSON object (the run.json Make "
+                        f"writes), got {type(raw).__name__}")
+    try:
+        return RunInfo.model_validate(raw).model_dump()
+    except ValidationError as exc:
+        err = exc.errors(include_url=False)[0]
+        where = ".".join(str(p) for p in err["loc"]) or "(object)"
+        raise UserError(f"--run-info {path}: {where}: {err['msg']}; expected the run.json "
+                        "that Make writes (dataset, episodes, calibration, profile, seed, "
+                        "skipped, skipped_stages)") from None
 
 
 def load_reference(path: Path = REFERENCE_FILE) -> dict[str, Any]:
@@ -475,6 +515,8 @@ def compute(real: list[Participant], simulated: list[Participant],
     simulated participants, and the invented example folders, if any were added.
     """
     ref = ref or load_reference()
+    if run_info is not None:
+        read_run_info(run_info)  # a bad --run-info is refused before anything is computed
     cohorts = {"real": real, "simulated": simulated, "example": example or []}
     outs = {s: outcomes(trials_frame(ps)) for s, ps in cohorts.items()}
     summary, paired, likert = {}, {}, {}
@@ -547,6 +589,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.run_info is not None:
+        read_run_info(args.run_info)  # refused before the participants are read
     outputs.claim_dir(args.out, "analysis stats", inputs=[args.real, args.simulated])
     recorded = load_root(args.real, source=ROOT_SOURCE[REAL_ROOT])
     simulated = load_root(args.simulated, source=ROOT_SOURCE[SIMULATED_ROOT])

@@ -9,10 +9,10 @@ exactly the new manifest.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 from pipeline.errors import UserError
+from study.jsonio import read_json
 
 #: chunk compression of generated episodes. lz4 rather than MCAP's default zstd: on a
 #: 697-frame synthetic episode (512 x 424 depth) zstd wrote in 3.8-4.1 s and read back in
@@ -29,10 +29,10 @@ def previous_files(out: Path, manifest: str, list_key: str | tuple[str, ...]) ->
     path = out / manifest
     if path.is_file():
         try:
-            doc = json.loads(path.read_text())
+            doc = read_json(path)
             keys = (list_key,) if isinstance(list_key, str) else list_key
             listed = {str(e["file"]) for k in keys for e in doc.get(k, [])}
-        except (ValueError, KeyError, TypeError):
+        except (UserError, ValueError, KeyError, TypeError, AttributeError):
             raise UserError(f"{path}: unreadable manifest; remove the folder {out} or choose "
                             "another --out") from None
     foreign = sorted(present - listed)

@@ -20,10 +20,11 @@ Two choices the paper leaves open, made here:
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
-from typing import Final
+from typing import Annotated, Final
 
 import cv2
 import numpy as np
+from annotated_types import Interval
 
 from pipeline.kinect import JOINT, KINECT_V2, Intrinsics
 
@@ -40,10 +41,15 @@ NO_DEPTH: Final[str] = "no depth at the hand"
 class CropConfig:
     """Hand-crop parameters (paper §5.1)."""
 
-    k: float = 60.0  # b = K / d, Kinect v2 pixel * metre (scaled by f / f_KinectV2 elsewhere)
-    threshold_m: float = 0.2  # T: depth band kept behind the closest point, metres
-    size: int = 50  # output side, pixels
-    depth_window: int = 5  # side of the window whose median gives d(p_rh), pixels
+    # ranges (checked when read from a profile, pipeline.profiles): the crop side bounds the
+    # memory of a hands dataset (frames x size^2 bytes) and of every model reading it
+    k: Annotated[float, Interval(gt=0.0, le=1000.0)] = 60.0  # b = K / d, Kinect v2 pixel *
+    #                       metre (scaled by f / f_KinectV2 elsewhere)
+    threshold_m: Annotated[float, Interval(gt=0.0, le=10.0)] = 0.2  # T: depth band kept
+    #                       behind the closest point, metres
+    size: Annotated[int, Interval(ge=8, le=512)] = 50  # output side, pixels
+    depth_window: Annotated[int, Interval(ge=1, le=101)] = 5  # side of the window whose
+    #                       median gives d(p_rh), pixels
 
     def to_dict(self) -> dict[str, float | int]:
         return asdict(self)

@@ -18,7 +18,6 @@ of pandas' row hashes of the whole index, first 16 hex digits; model files recor
 from __future__ import annotations
 
 import hashlib
-import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,6 +28,7 @@ import pandas as pd
 
 from pipeline.atomic import atomic_dir, write_json
 from pipeline.errors import UserError
+from study.jsonio import read_json
 
 FORMAT: Final[str] = "tps-lrcn-teleop/hand-crops"
 #: major.minor: a reader accepts the same major version
@@ -183,9 +183,9 @@ def read_info(directory: str | os.PathLike[str]) -> dict[str, Any] | None:
     if not path.is_file():
         return None
     try:
-        info = json.loads(path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise UserError(f"{path}: not valid JSON ({exc}); re-run ingest") from None
+        info = read_json(path)
+    except UserError as exc:
+        raise UserError(f"{exc}; re-run ingest") from None
     if not isinstance(info, dict) or info.get("format") != FORMAT:
         raise UserError(f"{path}: not a hand-crop dataset record (expected format {FORMAT!r})")
     version = str(info.get("format_version", ""))

@@ -4,7 +4,9 @@ The standard library's parser recurses once per nesting level and turns digit st
 length into integers, so a hostile file can raise ``RecursionError`` or ``ValueError`` (over
 4,300 digits) or exhaust memory. Here the size, the nesting depth and the length of every
 number are checked first, in one linear scan, and anything else that goes wrong while
-parsing (bad UTF-8, a BOM, NaN spelled out) is a :class:`UserError` naming the file.
+parsing (bad UTF-8, a BOM) is a :class:`UserError` naming the file. ``NaN`` and ``Infinity``,
+which JSON lacks but Python's writer emits (the project's own maps and records hold them), are
+read as floats unless ``allow_nan=False`` (profiles, whose values must be finite).
 """
 
 from __future__ import annotations
@@ -50,18 +52,21 @@ def _refuse_constant(name: str) -> Any:
     raise ValueError(f"{name} is not a JSON number")
 
 
-def parse_json(text: str, where: str, max_depth: int = MAX_JSON_DEPTH) -> Any:
-    """Parse JSON ``text`` with the bounds of :func:`check_json_text`; NaN and Infinity
-    (which Python's parser accepts but JSON does not) are refused."""
+def parse_json(text: str, where: str, max_depth: int = MAX_JSON_DEPTH,
+               allow_nan: bool = True) -> Any:
+    """Parse JSON ``text`` with the bounds of :func:`check_json_text`; with ``allow_nan``
+    False, NaN and Infinity are refused."""
     check_json_text(text, where, max_depth)
     try:
+        if allow_nan:
+            return json.loads(text)
         return json.loads(text, parse_constant=_refuse_constant)
     except (json.JSONDecodeError, ValueError, RecursionError) as exc:
         raise UserError(f"{where}: not valid JSON ({exc})") from None
 
 
 def read_json(path: str | os.PathLike[str], max_bytes: int = MAX_JSON_BYTES,
-              max_depth: int = MAX_JSON_DEPTH) -> Any:
+              max_depth: int = MAX_JSON_DEPTH, allow_nan: bool = True) -> Any:
     """Read the JSON file ``path`` (UTF-8) within the size, depth and number bounds.
 
     A missing or unreadable file, a folder, a file over ``max_bytes``, text that is not UTF-8
@@ -88,10 +93,10 @@ def read_json(path: str | os.PathLike[str], max_bytes: int = MAX_JSON_BYTES,
     if text.startswith("\ufeff"):
         raise UserError(f"{path}: starts with a byte-order mark; save the file as UTF-8 "
                         "without BOM")
-    return parse_json(text, str(path), max_depth)
+    return parse_json(text, str(path), max_depth, allow_nan)
 
 
-def read_json_object(path: str | os.PathLike[str], **bounds: int) -> dict[str, Any]:
+def read_json_object(path: str | os.PathLike[str], **bounds: Any) -> dict[str, Any]:
     """:func:`read_json` for files whose top level must be an object."""
     data = read_json(path, **bounds)
     if not isinstance(data, dict):

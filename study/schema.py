@@ -186,7 +186,7 @@ def _word_in(path: Path, row: dict[str, str], col: str, allowed: tuple[str, ...]
     return raw
 
 
-_NON_FINITE: Final[frozenset[str]] = frozenset({"inf", "infinity", "nan"})
+_NON_FINITE: Final[re.Pattern[str]] = re.compile(r"[-+]?(?:inf|infinity|nan)", re.IGNORECASE)
 
 
 def _duration(path: Path, row: dict[str, str], outcome: str) -> float:
@@ -197,7 +197,7 @@ def _duration(path: Path, row: dict[str, str], outcome: str) -> float:
                             "(seconds) [duration-required]")
         return math.nan  # the paper does not time failed attempts
     # inf and nan are numbers to float(), refused below as not finite
-    if NUMBER_RE.fullmatch(raw) is None and raw.lstrip("+-").lower() not in _NON_FINITE:
+    if NUMBER_RE.fullmatch(raw) is None and _NON_FINITE.fullmatch(raw) is None:
         raise UserError(f"{path} row {row['_row']}: duration_s must be a number of seconds "
                         f"written with the digits 0-9 (e.g. 12.5), got {raw[:40]!r} "
                         "[duration-number]")

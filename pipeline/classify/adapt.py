@@ -35,7 +35,6 @@ beside the user's map as ``<participant>.hand.json``; teleop and the simulation 
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
@@ -45,6 +44,7 @@ from typing import Any, Final
 import numpy as np
 
 from pipeline.errors import UserError
+from study.jsonio import read_json
 
 FORMAT: Final[str] = "tps-lrcn-teleop/hand-calibration"
 VERSION: Final[int] = 2  # 2 added the crop scale; version 1 files read with scale 1
@@ -280,9 +280,9 @@ def load_hand_calibration(path: str | Path) -> list[HandCalibration]:
     """Read and check a hand calibration file; anything malformed is a one-line UserError."""
     path = Path(path)
     try:
-        d = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise UserError(f"hand calibration {path}: not readable JSON ({exc})") from None
+        d = read_json(path)
+    except UserError as exc:
+        raise UserError(f"hand calibration {exc}") from None
     if not isinstance(d, dict) or d.get("format") != FORMAT:
         raise UserError(f"hand calibration {path}: not a hand calibration file (expected "
                         f"format {FORMAT!r})")

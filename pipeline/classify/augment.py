@@ -30,27 +30,35 @@ float and re-binarised at 0.5, as ``pipeline.hands.resample`` does.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, fields
-from typing import Any
+from typing import Annotated, Any
 
 import cv2
 import numpy as np
+from annotated_types import Interval
 
 from pipeline.errors import UserError
+
+Fraction = Annotated[float, Interval(ge=0.0, le=1.0)]
 
 
 @dataclass(frozen=True)
 class AugmentConfig:
     """Ranges of the augmentation (all drawn uniformly per group; 0 turns a factor off)."""
 
-    rotation_deg: float = 90.0  # in-plane rotation, +- degrees
-    scale: float = 0.15  # crop-side error, relative (+-)
-    shift_px: float = 3.0  # crop-centre shift, +- pixels of the 50 x 50 crop
-    morph_px: int = 2  # erosion (negative) or dilation (positive) radius, up to this, pixels
-    edge_dropout: float = 0.3  # up to this fraction of silhouette-edge pixels missing
-    pixel_dropout: float = 0.01  # up to this fraction of all hand pixels missing
-    occluder: float = 0.0  # chance that an augmented group gets an occluder merged in
-    occluder_gap: float = 0.2  # occluders keep this fraction of the crop side off the centre
-    probability: float = 0.5  # chance that a group is augmented at all (else left as is)
+    # ranges: checked when read from a profile (pipeline.profiles) and by __post_init__
+    rotation_deg: Annotated[float, Interval(ge=0.0, le=180.0)] = 90.0  # in-plane rotation,
+    #                  +- degrees
+    scale: Annotated[float, Interval(ge=0.0, lt=1.0)] = 0.15  # crop-side error, relative (+-)
+    shift_px: Annotated[float, Interval(ge=0.0, le=25.0)] = 3.0  # crop-centre shift, +-
+    #                  pixels of the 50 x 50 crop
+    morph_px: Annotated[int, Interval(ge=0, le=7)] = 2  # erosion (negative) or dilation
+    #                  (positive) radius, up to this, pixels (the disks of _DISKS)
+    edge_dropout: Fraction = 0.3  # up to this fraction of silhouette-edge pixels missing
+    pixel_dropout: Fraction = 0.01  # up to this fraction of all hand pixels missing
+    occluder: Fraction = 0.0  # chance that an augmented group gets an occluder merged in
+    occluder_gap: Annotated[float, Interval(ge=0.0, lt=0.5)] = 0.2  # occluders keep this
+    #                  fraction of the crop side off the centre
+    probability: Fraction = 0.5  # chance that a group is augmented at all (else left as is)
 
     def __post_init__(self) -> None:
         bad = [f.name for f in fields(self) if getattr(self, f.name) < 0]

@@ -28,12 +28,14 @@ from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
-from typing import Any, Final
+from typing import Annotated, Any, Final
 
 import numpy as np
 import pandas as pd
+from annotated_types import Interval, Len
 
 from pipeline.errors import UserError
+from pipeline.profiles import Jobs, Label
 
 FPS: Final[float] = 30.0
 CSV_COLUMNS: Final[tuple[str, ...]] = (
@@ -47,18 +49,24 @@ CSV_COLUMNS: Final[tuple[str, ...]] = (
 HELD_OUT_OFFSET: Final[int] = 1000
 
 
+Count = Annotated[int, Interval(ge=1, le=1000)]  # people
+Frames = Annotated[int, Interval(ge=1, le=20_000)]  # frames rendered per person
+
+
 @dataclass(frozen=True)
 class GeneralisationConfig:
     """Sizes of the protocol (profile ``classifier.generalisation``)."""
 
-    people: int = 12  # unseen people (the first of the simulated cohort)
-    frames: int = 600  # frames of grab cycles per person (the cohort bank's)
-    sensor_people: int = 4  # people rendered through each other sensor profile
-    sensor_frames: int = 300
-    train_sensor: str = "kinect_v2"  # the sensor profile of the training dataset
-    sensors: tuple[str, ...] = ("kinect_v1", "xtion", "stereo")  # cross-sensor test profiles
-    bins: int = 10  # reliability-diagram bins
-    jobs: int = 2
+    # ranges: checked when read from a profile (pipeline.profiles)
+    people: Count = 12  # unseen people (the first of the simulated cohort)
+    frames: Frames = 600  # frames of grab cycles per person (the cohort bank's)
+    sensor_people: Count = 4  # people rendered through each other sensor profile
+    sensor_frames: Frames = 300
+    train_sensor: Label = "kinect_v2"  # the sensor profile of the training dataset
+    sensors: Annotated[tuple[Label, ...], Len(0, 16)] = ("kinect_v1", "xtion", "stereo")
+    #                  cross-sensor test profiles
+    bins: Annotated[int, Interval(ge=1, le=1000)] = 10  # reliability-diagram bins
+    jobs: Jobs = 2
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> GeneralisationConfig:

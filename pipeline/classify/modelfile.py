@@ -4,22 +4,35 @@
 ``{"format": FORMAT, "version": VERSION, "config": cfg.to_dict(), "weights": count, ...}``
 plus free metadata (metrics, dataset hash, training settings). Loading checks the format tag,
 rebuilds the model from the config and requires the exact set of tensor names and shapes.
+
+Both files may come from elsewhere, so the JSON side is read within :mod:`study.jsonio`'s
+bounds, its configuration is checked against the model bounds of
+:mod:`pipeline.classify.models` before any module is built, the tensors' names, shapes and
+dtypes are compared with the configuration's from the safetensors header before any tensor
+is read, and a NaN or infinite weight is refused.
 """
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 from typing import Any, Final
 
 import torch
-from safetensors import SafetensorError
+from safetensors import SafetensorError, safe_open
 from safetensors.torch import load_file, save_file
 
 from pipeline.atomic import atomic_path, write_json
-from pipeline.classify.models import CNN, LRCN, build_model, config_from_dict, weight_count
+from pipeline.classify.models import (
+    CNN,
+    LRCN,
+    ModelConfig,
+    build_model,
+    config_from_dict,
+    weight_count,
+)
 from pipeline.errors import UserError
+from study.jsonio import read_json
 
 FORMAT: Final = "tps-lrcn-teleop/hand-state-classifier"
 VERSION: Final = 1
@@ -44,21 +57,51 @@ def save_model(model: CNN | LRCN, path: str | os.PathLike[str],
 
 
 def read_meta(path: str | os.PathLike[str]) -> dict[str, Any]:
-    """The JSON side of a model file, checked for format and version."""
+    """The JSON side of a model file, checked for format and version and its configuration
+    for the model bounds (:func:`meta_config`)."""
     _, js = _paths(path)
     if not js.is_file():
         raise UserError(f"model config {js} not found (expected beside the .safetensors file)")
     try:
-        meta = json.loads(js.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise UserError(f"model config {js}: not valid JSON ({exc})") from None
+        meta = read_json(js)
+    except UserError as exc:
+        raise UserError(f"model config {exc}") from None
     if not isinstance(meta, dict) or meta.get("format") != FORMAT:
         raise UserError(f"model config {js}: not a hand-state classifier file "
                         f"(expected format {FORMAT!r})")
     if meta.get("version") != VERSION:
         raise UserError(f"model config {js}: version {meta.get('version')!r}; this code reads "
                         f"version {VERSION}")
+    meta_config(meta, js)
     return meta
+
+
+def meta_config(meta: dict[str, Any], where: str | os.PathLike[str]) -> ModelConfig:
+    """The configuration of a model file's JSON side, checked against the model bounds
+    (kernel sides, filters, dense sizes, LSTM units, window n, dropout, weight count) before
+    anything is built from it."""
+    try:
+        return config_from_dict(meta.get("config"))
+    except UserError as exc:
+        raise UserError(f"model config {where}: {exc}") from None
+
+
+def _check_header(st: Path, js: Path, cfg: ModelConfig, expected: dict[str, tuple]) -> None:
+    """The tensors the safetensors header declares must be the configuration's, in float32,
+    before any is read (a foreign file may declare anything)."""
+    try:
+        with safe_open(str(st), framework="pt") as f:
+            got = {k: tuple(f.get_slice(k).get_shape()) for k in f.keys()}
+            dtypes = {f.get_slice(k).get_dtype() for k in f.keys()}
+    except (SafetensorError, OSError, ValueError) as exc:
+        raise UserError(f"model weights {st}: not a readable safetensors file ({exc})") from None
+    if got != expected:
+        diff = sorted(set(expected.items()) ^ set(got.items()))[:3]
+        raise UserError(f"model weights {st} do not fit the configuration in {js.name} "
+                        f"({cfg.cid}); first differences: {diff}")
+    if dtypes - {"F32"}:
+        raise UserError(f"model weights {st}: expected float32 tensors, got "
+                        f"{', '.join(sorted(dtypes))}")
 
 
 def load_model(path: str | os.PathLike[str], device: str | None = None) -> CNN | LRCN:
@@ -71,15 +114,16 @@ def load_model(path: str | os.PathLike[str], device: str | None = None) -> CNN |
     """
     st, js = _paths(path)
     meta = read_meta(js)
-    cfg = config_from_dict(meta.get("config"))
+    cfg = meta_config(meta, js)  # within the model bounds: nothing huge is built below
     if not st.is_file():
         raise UserError(f"model weights {st} not found")
+    model = build_model(cfg)
+    expected = {k: tuple(v.shape) for k, v in model.state_dict().items()}
+    _check_header(st, js, cfg, expected)
     try:
         tensors = load_file(str(st))
     except (SafetensorError, OSError, ValueError) as exc:
         raise UserError(f"model weights {st}: not a readable safetensors file ({exc})") from None
-    model = build_model(cfg)
-    expected = {k: tuple(v.shape) for k, v in model.state_dict().items()}
     got = {k: tuple(v.shape) for k, v in tensors.items()}
     if got != expected:
         diff = sorted(set(expected.items()) ^ set(got.items()))[:3]
@@ -87,6 +131,10 @@ def load_model(path: str | os.PathLike[str], device: str | None = None) -> CNN |
                         f"({cfg.cid}); first differences: {diff}")
     if any(t.dtype != torch.float32 for t in tensors.values()):
         raise UserError(f"model weights {st}: expected float32 tensors")
+    for name, t in tensors.items():
+        if not bool(torch.isfinite(t).all()):
+            raise UserError(f"model weights {st}: tensor {name!r} holds NaN or infinite "
+                            "values; expected finite weights")
     model.load_state_dict(tensors)
     if device is not None:
         from pipeline.classify.train import resolve_device

@@ -24,10 +24,12 @@ zero biases, forget-gate bias 1), since the paper trained with Keras.
 
 from __future__ import annotations
 
+import operator
 from dataclasses import asdict, dataclass
-from typing import Any, ClassVar, Final
+from typing import Annotated, Any, ClassVar, Final
 
 import torch
+from annotated_types import Interval, Len
 from torch import nn
 
 from pipeline.errors import UserError
@@ -42,6 +44,45 @@ UNITS: Final = (50, 100, 250, 500)
 DROPOUTS: Final = ((0.5, 0.0), (0.5, 0.5), (0.0, 0.5), (0.0, 0.0))
 SEQ_LENGTHS: Final = (5, 10, 15)
 
+# Bounds of every configuration, checked before a module is built (a model file's or a
+# profile's): the paper's grid axes with headroom, and a weight count that admits the paper's
+# largest model (lrcn_F3_S128_U500: 148,460,282 weights, 594 MB of float32) and refuses what
+# no grid of these axes needs (a model file saying 200,000 filters would ask for terabytes).
+MAX_KERNEL: Final = 11  # kernel side (paper: 3, 5)
+MAX_FILTERS: Final = 256  # filters per conv layer (paper: 8-128)
+MAX_DENSE: Final = 1024  # units of a hidden dense layer (paper: 80-160)
+MAX_UNITS: Final = 1024  # LSTM units (paper: 50-500)
+MAX_WINDOW: Final = 60  # window length n in frames, 2 s at 30 FPS (paper: 5-15)
+MAX_WEIGHTS: Final = 200_000_000
+
+KernelSide = Annotated[int, Interval(ge=1, le=MAX_KERNEL)]
+Kernels = Annotated[tuple[KernelSide, ...], Len(1, 2)]  # F: 1 or 2 conv layers
+Filters = Annotated[int, Interval(ge=1, le=MAX_FILTERS)]
+Dense = Annotated[int, Interval(ge=0, le=MAX_DENSE)]  # 0: no such layer (second only)
+Units = Annotated[int, Interval(ge=1, le=MAX_UNITS)]
+DropoutP = Annotated[float, Interval(ge=0.0, lt=1.0)]
+Window = Annotated[int, Interval(ge=1, le=MAX_WINDOW)]
+
+
+def _integer(v: Any) -> int:
+    """An integer setting of a configuration: an integer (not a bool, not a string), or an
+    integral float."""
+    if isinstance(v, bool | str | bytes) or (isinstance(v, float) and not v.is_integer()):
+        raise TypeError(v)
+    return operator.index(v) if not isinstance(v, float) else int(v)
+
+
+def _real(v: Any) -> float:
+    """A real-number setting: a number, not a bool or a string."""
+    if isinstance(v, bool | str | bytes):
+        raise TypeError(v)
+    return float(v)
+
+
+def _bounded(what: str, value: int, lo: int, hi: int) -> None:
+    if not lo <= value <= hi:
+        raise UserError(f"model configuration: {what} = {value}; expected {lo}..{hi}")
+
 
 def _conv_sides(kernels: tuple[int, ...]) -> list[int]:
     """Feature-map side after each conv + pool block: valid conv (s - k + 1), then floor(s / 2)."""
@@ -55,18 +96,22 @@ def _conv_sides(kernels: tuple[int, ...]) -> list[int]:
 def _check_common(kernels: Any, filters: Any, dropout: Any) -> tuple[tuple[int, ...], int,
                                                                       tuple[float, float]]:
     try:
-        kernels = tuple(int(k) for k in kernels)
-        filters = int(filters)
-        dropout = tuple(float(p) for p in dropout)
-    except (TypeError, ValueError):
+        kernels = tuple(_integer(k) for k in kernels)
+        filters = _integer(filters)
+        dropout = tuple(_real(p) for p in dropout)
+    except (TypeError, ValueError, OverflowError):
         raise UserError(f"model configuration: kernels {kernels!r}, filters {filters!r}, "
                         f"dropout {dropout!r} must be numbers") from None
     if not 1 <= len(kernels) <= 2 or any(k < 1 for k in kernels):
         raise UserError(f"model configuration: F = {list(kernels)}; expected 1 or 2 kernel sides")
+    if any(k > MAX_KERNEL for k in kernels):
+        raise UserError(f"model configuration: F = {list(kernels)}; expected kernel sides "
+                        f"1..{MAX_KERNEL}")
     if _conv_sides(kernels)[-1] < 1:
         raise UserError(f"model configuration: kernels {list(kernels)} leave no feature map")
     if filters < 1:
         raise UserError(f"model configuration: S = {filters}; expected a positive filter count")
+    _bounded("S (filters)", filters, 1, MAX_FILTERS)
     if len(dropout) != 2 or any(not 0.0 <= p < 1.0 for p in dropout):
         raise UserError(f"model configuration: P = {list(dropout)}; expected two "
                         "probabilities in [0, 1)")
@@ -77,17 +122,20 @@ def _check_common(kernels: Any, filters: Any, dropout: Any) -> tuple[tuple[int, 
 class CNNConfig:
     """One CNN of the grid (paper Table 1 columns F, S, D, P)."""
 
-    kernels: tuple[int, ...]  # F: side of the square kernel of each conv layer (1 or 2 layers)
-    filters: int  # S: filters per conv layer
-    dense: tuple[int, int]  # D: hidden dense sizes; a 0 second entry means one dense layer
-    dropout: tuple[float, float]  # P: (after each conv block, after each hidden dense layer)
+    # (the annotated ranges are the schema of a configuration in a profile; __post_init__
+    # checks the same bounds on every configuration, a model file's included)
+    kernels: Kernels  # F: side of the square kernel of each conv layer (1 or 2 layers)
+    filters: Filters  # S: filters per conv layer
+    dense: tuple[Dense, Dense]  # D: hidden dense sizes; a 0 second entry means one dense layer
+    dropout: tuple[DropoutP, DropoutP]  # P: (after each conv block, after each hidden dense
+    #                                     layer)
     family: ClassVar[str] = "cnn"
 
     def __post_init__(self) -> None:
         kernels, filters, dropout = _check_common(self.kernels, self.filters, self.dropout)
         try:
-            dense = tuple(int(d) for d in self.dense)
-        except (TypeError, ValueError):
+            dense = tuple(_integer(d) for d in self.dense)
+        except (TypeError, ValueError, OverflowError):
             raise UserError(f"CNN configuration: D = {self.dense!r}; expected two integers") \
                 from None
         if len(dense) == 1:
@@ -95,10 +143,14 @@ class CNNConfig:
         if len(dense) != 2 or dense[0] < 1 or dense[1] < 0:
             raise UserError(f"CNN configuration: D = {list(dense)}; expected [d1, d2] with "
                             "d1 > 0 and d2 >= 0 (0 = no second dense layer)")
+        if max(dense) > MAX_DENSE:
+            raise UserError(f"CNN configuration: D = {list(dense)}; expected dense sizes "
+                            f"<= {MAX_DENSE}")
         object.__setattr__(self, "kernels", kernels)
         object.__setattr__(self, "filters", filters)
         object.__setattr__(self, "dropout", dropout)
         object.__setattr__(self, "dense", dense)
+        _check_weights(self)
 
     @property
     def n(self) -> int:
@@ -120,28 +172,31 @@ class CNNConfig:
 class LRCNConfig:
     """One LRCN of the grid (paper Table 2 columns F, S, D = LSTM units, P) and its window n."""
 
-    kernels: tuple[int, ...]  # F: side of the square kernel of each conv layer (1 or 2 layers)
-    filters: int  # S: filters per conv layer
-    units: int  # D: LSTM units of the single LSTM layer
-    dropout: tuple[float, float]  # P: (after each conv block, after the LSTM)
-    n: int = 15  # window length in frames (Table 3: 5, 10, 15)
+    kernels: Kernels  # F: side of the square kernel of each conv layer (1 or 2 layers)
+    filters: Filters  # S: filters per conv layer
+    units: Units  # D: LSTM units of the single LSTM layer
+    dropout: tuple[DropoutP, DropoutP]  # P: (after each conv block, after the LSTM)
+    n: Window = 15  # window length in frames (Table 3: 5, 10, 15)
     family: ClassVar[str] = "lrcn"
 
     def __post_init__(self) -> None:
         kernels, filters, dropout = _check_common(self.kernels, self.filters, self.dropout)
         try:
-            units, n = int(self.units), int(self.n)
-        except (TypeError, ValueError):
+            units, n = _integer(self.units), _integer(self.n)
+        except (TypeError, ValueError, OverflowError):
             raise UserError(f"LRCN configuration: units {self.units!r} and n {self.n!r} must "
                             "be integers") from None
         if units < 1 or n < 1:
             raise UserError(f"LRCN configuration: units {units}, n {n}; expected positive "
                             "integers")
+        _bounded("units", units, 1, MAX_UNITS)
+        _bounded("n (window frames)", n, 1, MAX_WINDOW)
         object.__setattr__(self, "kernels", kernels)
         object.__setattr__(self, "filters", filters)
         object.__setattr__(self, "dropout", dropout)
         object.__setattr__(self, "units", units)
         object.__setattr__(self, "n", n)
+        _check_weights(self)
 
     def to_dict(self) -> dict[str, Any]:
         return {"family": self.family, **{k: list(v) if isinstance(v, tuple) else v
@@ -155,6 +210,13 @@ class LRCNConfig:
 
 
 ModelConfig = CNNConfig | LRCNConfig
+
+
+def _check_weights(cfg: ModelConfig) -> None:
+    count = weight_count(cfg)
+    if count > MAX_WEIGHTS:
+        raise UserError(f"model configuration {cfg.cid}: {count:,} weights; expected at most "
+                        f"{MAX_WEIGHTS:,} (the paper's largest model has 148,460,282)")
 
 
 def _pct(p: tuple[float, float]) -> str:

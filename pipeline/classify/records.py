@@ -10,9 +10,10 @@ and its spec and both hashes match the current run; a failed or outdated cell ru
 from __future__ import annotations
 
 import hashlib
-import json
 import os
+import re
 import socket
+import sys
 import time
 import traceback
 from pathlib import Path
@@ -26,11 +27,15 @@ from pipeline.classify.data import HandsData, cell_sets
 from pipeline.classify.models import build_model, config_from_dict, weight_count
 from pipeline.classify.train import TrainConfig, fit, metrics, predict_proba, resolve_device
 from pipeline.errors import UserError
+from study.jsonio import read_json
 
 RECORD_VERSION: Final = 1
 REQUIRED: Final = ("version", "cell", "study", "config", "protocol", "fold", "test_n", "seed",
                    "train", "status", "data_hash", "code_hash")
 SPEC_KEYS: Final = ("cell", "study", "config", "protocol", "fold", "test_n", "seed", "train")
+#: a cell id (``Cell.cid``, e.g. ``cnn_F5-5_S32_D120-80_P50-50__episode0__e3__s1``): the
+#: name of its record file, so a record names a file only when its cell is of this form
+CELL_RE: Final = re.compile(r"(cnn|lrcn)_[A-Za-z0-9_-]{1,200}")
 # the code whose change changes a cell's result
 _CODE_FILES: Final = ("classify/models.py", "classify/train.py", "classify/data.py", "windows.py")
 
@@ -93,6 +98,11 @@ def failed_record(spec: dict[str, Any], data_hash: str, code: str, error: str) -
             "code_hash": code, "status": "fail", "error": error, "duration_s": None}
 
 
+def is_cell_id(value: object) -> bool:
+    """Whether ``value`` is a cell id (a safe single file-name component, :data:`CELL_RE`)."""
+    return isinstance(value, str) and CELL_RE.fullmatch(value) is not None
+
+
 def check_record(rec: Any) -> str | None:
     """Why ``rec`` is not a valid record, or None."""
     if not isinstance(rec, dict):
@@ -100,6 +110,8 @@ def check_record(rec: Any) -> str | None:
     missing = [k for k in REQUIRED if k not in rec]
     if missing:
         return f"lacks {', '.join(missing)}"
+    if not is_cell_id(rec["cell"]):
+        return f"cell {str(rec['cell'])[:80]!r} is not a cell id"
     if rec["status"] not in ("ok", "fail"):
         return f"status {rec['status']!r}"
     if rec["status"] == "ok" and rec["protocol"] != "all":
@@ -116,14 +128,24 @@ class RecordStore:
         self.dir = Path(directory)
 
     def path(self, cell: str) -> Path:
+        """The record file of ``cell``; a name that is not a cell id is refused, so no path
+        outside the folder is ever made from a record."""
+        if not is_cell_id(cell):
+            raise UserError(f"{self.dir}: {str(cell)[:80]!r} is not a cell id (expected e.g. "
+                            "cnn_F5-5_S32_D120-80_P50-50__episode0)")
         return self.dir / f"{cell}.json"
 
     def read(self, cell: str) -> dict[str, Any] | None:
         """The valid record of ``cell``, or None (missing or unreadable: it will run again)."""
         p = self.path(cell)
         try:
-            rec = json.loads(p.read_text())
-        except (OSError, json.JSONDecodeError, UnicodeDecodeError):
+            rec = _read_record(p)
+        except (OSError, UnicodeDecodeError, ValueError, UserError):
+            return None
+        if isinstance(rec, dict) and "cell" in rec and rec["cell"] != cell:
+            # a record copied or edited under another cell's name: never followed
+            print(f"warning: {p}: the record names cell {str(rec['cell'])[:80]!r}, not "
+                  f"{cell!r}; ignored (the cell runs again)", file=sys.stderr)
             return None
         return rec if check_record(rec) is None else None
 
@@ -135,8 +157,16 @@ class RecordStore:
         if not self.dir.is_dir():
             return []
         # "[!.]": skip the temporary files of writes that a SIGKILL interrupted
-        recs = (self.read(p.stem) for p in sorted(self.dir.glob("[!.]*.json")))
-        return [r for r in recs if r is not None]
+        recs = []
+        for p in sorted(self.dir.glob("[!.]*.json")):
+            if not is_cell_id(p.stem):  # not a record file of this store
+                print(f"warning: {p}: not a run record (the name is not a cell id); ignored",
+                      file=sys.stderr)
+                continue
+            rec = self.read(p.stem)
+            if rec is not None:
+                recs.append(rec)
+        return recs
 
     def check_dataset(self, data_hash: str, discard: bool) -> int:
         """Refuse (or with ``discard`` delete) records made from another dataset; count deleted."""
@@ -153,6 +183,12 @@ class RecordStore:
         rec = self.read(spec["cell"])
         return (rec is not None and rec["status"] == "ok" and rec["data_hash"] == data_hash
                 and rec["code_hash"] == code and all(rec[k] == spec[k] for k in SPEC_KEYS))
+
+
+def _read_record(path: Path) -> Any:
+    """A record file's JSON within study.jsonio's bounds (a diverged cell records NaN losses,
+    which the reader takes as floats)."""
+    return read_json(path)
 
 
 def state_to_torch(state: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:

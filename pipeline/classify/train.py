@@ -26,39 +26,50 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, fields
-from typing import Any
+from typing import Annotated, Any, Literal
 
 import numpy as np
 import torch
+from annotated_types import Interval
 from torch import nn
 
 from pipeline.classify.models import CNN, LRCN
 from pipeline.errors import UserError
 
 LR_SCHEDULES = ("constant", "cosine")
+# ranges of the settings (profile schema, pipeline.profiles)
+Epochs = Annotated[int, Interval(ge=1, le=1000)]
+Block = Annotated[int, Interval(ge=1, le=256)]
+Schedule = Literal["constant", "cosine"]
+Averaged = Annotated[int, Interval(ge=0, le=1000)]
 
 
 @dataclass(frozen=True)
 class TrainConfig:
     """How one grid cell trains (profile section ``classifier.train``)."""
 
-    epochs: int = 10  # passes over the training windows (fixed: no early stopping)
-    batch_size: int = 64  # windows per Adam step
-    lr: float = 1e-3  # Adam learning rate (Keras' default; the paper names no optimizer)
-    windows_per_epoch: int | None = None  # subsample this many training windows each epoch
+    # ranges: checked when read from a profile (pipeline.profiles); the batch bounds the
+    # memory of one step (batch_size x n crops and their activations)
+    epochs: Epochs = 10  # passes over the training windows (fixed: no early stopping)
+    batch_size: Annotated[int, Interval(ge=1, le=4096)] = 64  # windows per Adam step
+    lr: Annotated[float, Interval(gt=0.0, le=1.0)] = 1e-3  # Adam learning rate (Keras'
+    #                  default; the paper names no optimizer)
+    windows_per_epoch: Annotated[int, Interval(ge=1, le=100_000_000)] | None = None
+    #                  subsample this many training windows each epoch
     # (None = all); lets the quick profile see every part of the data in few steps
-    block: int = 1  # consecutive windows per block inside a batch; >1 computes each frame of a
+    block: Block = 1  # consecutive windows per block inside a batch; >1 computes each frame of a
     # block once and shares it (and its conv dropout mask) between overlapping windows: up to
     # n times cheaper for the LRCN. 1 = independent windows, as Keras' TimeDistributed training
-    weight_decay: float = 0.0  # Adam L2 penalty (Keras' default: none)
+    weight_decay: Annotated[float, Interval(ge=0.0, le=1.0)] = 0.0  # Adam L2 penalty
+    #                  (Keras' default: none)
     amp: bool = False  # bfloat16 autocast of the forward pass on CUDA (ignored elsewhere);
     # off unless measured to keep accuracy on the device at hand (bench/gpu_cells.py)
     channels_last: bool = False  # NHWC layout of the conv weights and crops while training
     # (the same model, another summation order): faster for the quick profile's small convs
     # on CPU (bench/classifier.py, channels_last_speedup_*), so a profile choice
-    lr_schedule: str = "constant"  # "constant" (Keras' default) or "cosine": the rate falls
+    lr_schedule: Schedule = "constant"  # "constant" (Keras' default) or "cosine": the rate falls
     # from lr to 0 over the run's steps, so the last weights are not one noisy step's
-    average_epochs: int = 0  # >0: the trained model is the mean of the weights after every
+    average_epochs: Averaged = 0  # >0: the trained model is the mean of the weights after every
     # step of the last this-many epochs (stochastic weight averaging), not the last step's
 
     def __post_init__(self) -> None:

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import re
 from collections import defaultdict
 from pathlib import Path
@@ -28,6 +27,7 @@ from pipeline.mapping.session import CalibrationSession, read_session
 from pipeline.mapping.tps import ThinPlateSpline, check_kernel
 from pipeline.robot.keyposes import DEFAULT_PATH, read_keypose_csv
 from study.ids import check_id
+from study.jsonio import read_json
 
 #: columns of qa.csv, one row per calibration attempt
 QA_COLUMNS = ("participant", "session", "attempt", "accepted", "used", "reasons", "messages",
@@ -244,9 +244,10 @@ def _update_index(folder: Path, maps: dict[str, PoseMap]) -> None:
     old: dict[str, Any] = {}
     if path.is_file():
         try:
-            old = json.loads(path.read_text()).get("maps", {})
-        except (json.JSONDecodeError, AttributeError):
+            old = read_json(path).get("maps", {})
+        except (UserError, AttributeError):
             old = {}
+        old = old if isinstance(old, dict) else {}
     index = {pid: {"file": f"{pid}.json", "session": pm.session, "accepted": pm.qa_accepted,
                    "kernel": pm.tps.kernel} for pid, pm in maps.items()}
     write_json(path, {"maps": dict(sorted(index.items()))})

@@ -9,7 +9,6 @@ or damaged is refused rather than silently giving a different map.
 
 from __future__ import annotations
 
-import json
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,6 +22,7 @@ from pipeline.mapping.arm import arm_vector
 from pipeline.mapping.napm import NaiveAffineMap
 from pipeline.mapping.tps import ThinPlateSpline
 from study.ids import check_id
+from study.jsonio import read_json
 
 FORMAT: Final[str] = "tps-lrcn-teleop/pose-map"
 VERSION: Final[str] = "1.0"
@@ -146,8 +146,4 @@ def load_map(path: str | os.PathLike[str]) -> PoseMap:
     path = Path(path)
     if not path.is_file():
         raise UserError(f"{path}: no such map file")
-    try:
-        d = json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise UserError(f"{path}: not valid JSON ({exc})") from None
-    return map_from_dict(d, str(path))
+    return map_from_dict(read_json(path), str(path))

@@ -129,15 +129,19 @@ def fitted_calibrations(records: list[dict[str, Any]]) -> dict[str, dict[str, An
 
 def read_fitted_calibrations(folder: Path) -> dict[str, dict[str, Any]]:
     """:func:`fitted_calibrations` of a written cohort (``records/`` and ``maps/``)."""
-    import json
+    from study.jsonio import read_json, read_json_object
 
     out = []
     for path in sorted((folder / "records").glob("[!.]*.json")):
         maps = folder / "maps" / path.name
         if maps.is_file():
-            rec = json.loads(path.read_text(encoding="utf-8"))
-            out.append({**rec, "map": json.loads(maps.read_text(encoding="utf-8"))})
-    return fitted_calibrations(out)
+            out.append({**read_json_object(path), "map": read_json(maps)})
+    try:
+        return fitted_calibrations(out)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise UserError(f"{folder / 'records'}: a participant record lacks its id, person "
+                        f"seed or calibration ({type(exc).__name__}: {exc}); expected the "
+                        "records that `simulate cohort` writes") from None
 
 
 def participant_calibration(sp: SimParticipant, res: Resources) -> tuple[Any, list[

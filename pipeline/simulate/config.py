@@ -3,41 +3,56 @@
 from __future__ import annotations
 
 import dataclasses
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Final
+from typing import Annotated, Any, Final, Literal
+
+from annotated_types import Interval, Len
 
 from pipeline.errors import UserError
-from pipeline.profiles import build_config, profile_section
+from pipeline.profiles import Jobs, Seed, build_config, profile_section
 from pipeline.simulate.fit import FitConfig
 from pipeline.simulate.likert import LikertConfig
 from pipeline.simulate.trial import TrialConfig
 from pipeline.simulate.world import PhysicsConfig
+from study.jsonio import read_json_object
+
+People = Annotated[int, Interval(ge=1, le=1000)]
+Seconds = Annotated[float, Interval(ge=0.0, le=3600.0)]
+Factor = Annotated[float, Interval(ge=0.0, le=100.0)]
+OpenUnit = Annotated[float, Interval(gt=0.0, lt=1.0)]
+Tasks = Annotated[float, Interval(gt=0.0, le=100.0)]
 
 
 @dataclass(frozen=True)
 class SimulateConfig:
     """The simulated study: cohort, hand banks, practice, power analysis."""
 
-    n_participants: int = 12  # default cohort (sim01..)
-    seed: int = 0  # people seed: sample_people(n, seed, prefix="sim"); trials are seeded too
-    noise_scale: float = 1.0  # multiplies every motor, perceptual and tracker noise
-    hand_source: str = "classifier"  # "classifier" (recorded bank replay) or "ideal"
-    bank_frames: int = 450  # frames of each participant's recorded hand bank (15 s)
+    # ranges: checked when read from a profile (pipeline.profiles) and by __post_init__
+    n_participants: People = 12  # default cohort (sim01..)
+    seed: Seed = 0  # people seed: sample_people(n, seed, prefix="sim"); trials are seeded too
+    noise_scale: Annotated[float, Interval(ge=0.0, le=100.0)] = 1.0  # multiplies every
+    #                                motor, perceptual and tracker noise
+    hand_source: Literal["classifier", "ideal"] = "classifier"  # "classifier" (recorded bank
+    #                                replay) or "ideal"
+    bank_frames: Annotated[int, Interval(ge=150, le=100_000)] = 450  # frames of each
+    #                                participant's recorded hand bank (15 s)
     hand_calibration: bool = True  # per-user hand calibration (pipeline.classify.adapt): the
     #                                gripper threshold fitted to the participant's hand prompts
-    playground_s: float = 120.0  # free practice before each mapping's first task (§7.2)
-    novelty_plan: float = 0.6  # extra planning time on the first tasks (x plan_s) ...
-    familiarity_tasks: float = 3.0  # ... decaying with this many tasks done (e-folding)
-    power_pool: int = 24  # participants simulated for the power analysis (cohort included)
-    power_n: tuple[int, ...] = (4, 6, 8, 10, 12, 16, 20, 24, 32, 40)  # cohort sizes tested
-    power_reps: int = 2000  # resampled studies per cohort size
-    alpha: float = 0.05  # two-sided level of the paired test
-    target_power: float = 0.80  # the power the sample-size answer is for
+    playground_s: Seconds = 120.0  # free practice before each mapping's first task (§7.2)
+    novelty_plan: Factor = 0.6  # extra planning time on the first tasks (x plan_s) ...
+    familiarity_tasks: Tasks = 3.0  # ... decaying with this many tasks done (e-folding)
+    power_pool: Annotated[int, Interval(ge=2, le=1000)] = 24  # participants simulated for
+    #                                the power analysis (cohort included)
+    power_n: Annotated[tuple[Annotated[int, Interval(ge=2, le=10_000)], ...], Len(1, 64)] = (
+        4, 6, 8, 10, 12, 16, 20, 24, 32, 40)  # cohort sizes tested
+    power_reps: Annotated[int, Interval(ge=1, le=1_000_000)] = 2000  # resampled studies per
+    #                                cohort size
+    alpha: OpenUnit = 0.05  # two-sided level of the paired test
+    target_power: OpenUnit = 0.80  # the power the sample-size answer is for
     compare_ideal: bool = True  # also run the power pool with an ideal hand-state reader, to
     #                             separate the mappings' effect from the classifier's
-    jobs: int = 2  # parallel worker processes
+    jobs: Jobs = 2  # parallel worker processes
     trial: TrialConfig = field(default_factory=TrialConfig)
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)
     likert: LikertConfig = field(default_factory=LikertConfig)
@@ -65,7 +80,7 @@ def config_from_dict(data: dict[str, Any], where: str = "simulate") -> SimulateC
 
 def load_config(profile: str) -> SimulateConfig:
     """The ``simulate`` section of a profile."""
-    return config_from_dict(profile_section(profile, "simulate"), f"profile {profile!r} simulate")
+    return config_from_dict(profile_section(profile, "simulate"), f"profile {profile}: simulate")
 
 
 #: the cohort run's record, written last by ``simulate cohort`` (pipeline.simulate.cohort)
@@ -83,9 +98,18 @@ def read_cohort_record(folder: Path, cfg: SimulateConfig, hand_source: str | Non
     if not path.is_file():
         raise UserError(f"{path}: no simulated cohort (run `python -m pipeline simulate "
                         "cohort` first)")
-    cohort = json.loads(path.read_text(encoding="utf-8"))
-    source = str(cohort.get("config", {}).get("hand_source", cfg.hand_source))
+    cohort = read_json_object(path)
+    conf = cohort.get("config", {})
+    seed = cohort.get("seed")
+    if not isinstance(conf, dict) or isinstance(seed, bool) or not isinstance(seed, int) \
+            or seed < 0:
+        raise UserError(f"{path}: not a cohort record (expected an object with an integer "
+                        "seed >= 0 and a config object, as `simulate cohort` writes)")
+    source = conf.get("hand_source", cfg.hand_source)
+    if source not in ("classifier", "ideal"):
+        raise UserError(f"{path}: config.hand_source = {str(source)[:40]!r}; expected "
+                        "'classifier' or 'ideal'")
     if hand_source is not None and hand_source != source:
         raise UserError(f"--hand-source {hand_source}: the cohort in {folder} was simulated "
                         f"with {source!r}; the pool and its analysis must use the same")
-    return cohort, dataclasses.replace(cfg, seed=int(cohort["seed"]), hand_source=source)
+    return cohort, dataclasses.replace(cfg, seed=seed, hand_source=source)

@@ -55,12 +55,14 @@ import math
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Final
+from typing import TYPE_CHECKING, Annotated, Any, Final, Literal
 
 import numpy as np
 import pandas as pd
+from annotated_types import Interval, Len
 
 from pipeline.errors import UserError
+from pipeline.profiles import Jobs, Seed
 
 if TYPE_CHECKING:
     from pipeline.simulate.config import SimulateConfig
@@ -75,22 +77,30 @@ CENTRAL_TASKS: Final[tuple[int, ...]] = (1, 2, 4)
 BOUNDARY_TASK: Final[int] = 5
 
 
+# the values of one axis of the fit's grid (multipliers, log-SDs), a profile setting
+GridAxis = Annotated[tuple[Annotated[float, Interval(ge=0.0, le=100.0)], ...], Len(1, 32)]
+PoolSize = Annotated[int, Interval(ge=1, le=1000)]
+Cohorts = Annotated[int, Interval(ge=1, le=1_000_000)]
+Band = Annotated[float, Interval(gt=0.0, le=10.0)]
+World = Literal["physics", "rules"]
+
+
 @dataclass(frozen=True)
 class FitConfig:
     """The ``simulate.fit`` profile section."""
 
-    pool: int = 5  # simulated participants per grid point (the same people at every point)
-    cohorts: int = 400  # resampled cohorts of 5 per grid point
-    seed: int = 7  # pool bodies: sample_participants(pool, seed, prefix="fit")
-    time: tuple[float, ...] = (0.2, 0.3, 0.4, 0.5)  # grid of each multiplier
-    noise: tuple[float, ...] = (0.7,)
-    tol: tuple[float, ...] = (1.0,)
-    affine: tuple[float, ...] = (0.0, 1.0)  # only for the TPS-PM fit (see the docstring)
-    learn: tuple[float, ...] = (1.0,)
-    spread: tuple[float, ...] = (0.0,)  # log-SD of each person's extra pace factor
-    hit_band: float = 0.30  # an interval wider than +-30 % of the paper's value is no hit
-    jobs: int = 2
-    world: str | None = None  # "physics" or "rules"; None: the profile's simulate.trial.world
+    pool: PoolSize = 5  # simulated participants per grid point (the same people at every point)
+    cohorts: Cohorts = 400  # resampled cohorts of 5 per grid point
+    seed: Seed = 7  # pool bodies: sample_participants(pool, seed, prefix="fit")
+    time: GridAxis = (0.2, 0.3, 0.4, 0.5)  # grid of each multiplier
+    noise: GridAxis = (0.7,)
+    tol: GridAxis = (1.0,)
+    affine: GridAxis = (0.0, 1.0)  # only for the TPS-PM fit (see the docstring)
+    learn: GridAxis = (1.0,)
+    spread: GridAxis = (0.0,)  # log-SD of each person's extra pace factor
+    hit_band: Band = 0.30  # an interval wider than +-30 % of the paper's value is no hit
+    jobs: Jobs = 2
+    world: World | None = None  # "physics" or "rules"; None: the profile's simulate.trial.world
 
     def __post_init__(self) -> None:
         if self.world not in (None, "physics", "rules"):

@@ -28,27 +28,36 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
+from annotated_types import Interval
 
 from pipeline.simulate.scene import Scene, distance_to_polygon
+
+# ranges of the settings, checked when read from a profile (pipeline.profiles)
+Points = Annotated[float, Interval(ge=0.0, le=1000.0)]  # Likert points per unit
+Spread = Annotated[float, Interval(ge=0.0, le=10.0)]  # std in points
 
 
 @dataclass(frozen=True)
 class LikertConfig:
     """Coefficients of the response model (assumptions, see the module docstring)."""
 
-    q1_per_cv: float = 8.0  # Q1 points lost per unit of gain coefficient of variation
-    q2_per_correction: float = 0.8  # Q2 points per corrective sub-movement at a boundary target
-    q2_per_stretch: float = 3.0  # Q2 points per unit of mean stretch beyond comfort there
-    q2_per_clamped: float = 6.0  # Q2 points per fraction of frames held at the edge
-    boundary_m: float = 0.06  # a target this close to the workspace edge is "near the boundary"
-    clamp_m: float = 0.002  # a horizontal clamp larger than this holds the gripper at the edge
-    response_sd: float = 0.4  # std of a participant's response style (points)
-    answer_sd: float = 0.35  # std of the noise of one answer (points)
-    moving_speed: float = 0.02  # m/s of hand speed above which a frame counts as moving
-    gain_every: int = 3  # measure the gain on every k-th moving frame
+    q1_per_cv: Points = 8.0  # Q1 points lost per unit of gain coefficient of variation
+    q2_per_correction: Points = 0.8  # Q2 points per corrective sub-movement at a boundary target
+    q2_per_stretch: Points = 3.0  # Q2 points per unit of mean stretch beyond comfort there
+    q2_per_clamped: Points = 6.0  # Q2 points per fraction of frames held at the edge
+    # a target this close to the workspace edge is "near the boundary"
+    boundary_m: Annotated[float, Interval(ge=0.0, le=10.0)] = 0.06
+    # a horizontal clamp larger than this holds the gripper at the edge
+    clamp_m: Annotated[float, Interval(ge=0.0, le=1.0)] = 0.002
+    response_sd: Spread = 0.4  # std of a participant's response style (points)
+    answer_sd: Spread = 0.35  # std of the noise of one answer (points)
+    # m/s of hand speed above which a frame counts as moving
+    moving_speed: Annotated[float, Interval(ge=0.0, le=10.0)] = 0.02
+    # measure the gain on every k-th moving frame
+    gain_every: Annotated[int, Interval(ge=1, le=1000)] = 3
 
 
 def local_gain(f: Callable[[np.ndarray], np.ndarray], U: np.ndarray,

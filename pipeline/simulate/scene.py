@@ -20,7 +20,6 @@ robot with the gripper pointing down inside the keypose workspace.
 
 from __future__ import annotations
 
-import json
 import os
 from dataclasses import dataclass, field
 from importlib import resources
@@ -344,8 +343,6 @@ def load_scene(path: str | os.PathLike[str] | None = None,
     path = Path(path) if path is not None else DEFAULT_SCENE
     if not path.is_file():
         raise UserError(f"{path}: no such scene file")
-    try:
-        d = json.loads(path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise UserError(f"{path}: not valid JSON ({exc})") from None
-    return scene_from_dict(d, workspace, str(path))
+    from study.jsonio import read_json
+
+    return scene_from_dict(read_json(path), workspace, str(path))

@@ -28,9 +28,10 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass, field
-from typing import Any, Final
+from typing import Annotated, Any, Final, Literal
 
 import numpy as np
+from annotated_types import Interval
 
 from pipeline.simulate.gripper import HandStateSource, shift_at
 from pipeline.simulate.motor import Belief, HandMap, fitts_duration, hand_path
@@ -53,36 +54,49 @@ LOG_COLUMNS: Final[tuple[str, ...]] = ("u", "u_meas", "target", "tcp", "gap", "c
                                        "closure", "cubes")
 
 
+# ranges of the settings, checked when read from a profile (pipeline.profiles); an
+# attempt's log holds up to time_limit_s x fps frames
+Speed = Annotated[float, Interval(gt=0.0, le=10.0)]  # m/s
+Seconds = Annotated[float, Interval(ge=0.0, le=600.0)]
+Metres = Annotated[float, Interval(ge=0.0, le=1.0)]
+Tol = Annotated[float, Interval(gt=0.0, le=1.0)]  # metres
+Tolerance = tuple[Tol, Tol]  # (xy, z) metres
+Rate = Annotated[float, Interval(ge=1.0, le=240.0)]  # frames per second
+Limit = Annotated[float, Interval(gt=0.0, le=3600.0)]  # seconds
+Lag = Annotated[float, Interval(ge=0.0, le=10.0)]  # seconds
+Tries = Annotated[int, Interval(ge=1, le=100)]
+
+
 @dataclass(frozen=True)
 class TrialConfig:
     """How an attempt is run (the ``simulate.trial`` profile section)."""
 
-    fps: float = 30.0  # frame rate of the loop (Kinect v2)
-    time_limit_s: float = 150.0  # an attempt not finished by then fails (Table 4 max: 76 s)
-    robot_tau_s: float = 0.12  # first-order lag of the robot servo following the target
-    robot_max_speed: float = 0.5  # m/s: the robot's speed limit in teleoperation
-    settle_speed: float = 0.01  # m/s: the participant waits until the gripper is this still
-    settle_max_s: float = 2.0  # ... or at most this long
-    approach_m: float = 0.04  # the gripper comes down onto a target from this height
-    via_tol: float = 0.03  # m: Fitts tolerance of a via point (lift, carry) of a movement
-    via_speed: float = 0.01  # m/s: at a via point the hand waits until the gripper is this slow
-    via_dwell_s: float = 0.6  # ... or at most this long, then plans the next leg from the view
+    fps: Rate = 30.0  # frame rate of the loop (Kinect v2)
+    time_limit_s: Limit = 150.0  # an attempt not finished by then fails (Table 4 max: 76 s)
+    robot_tau_s: Lag = 0.12  # first-order lag of the robot servo following the target
+    robot_max_speed: Speed = 0.5  # m/s: the robot's speed limit in teleoperation
+    settle_speed: Speed = 0.01  # m/s: the participant waits until the gripper is this still
+    settle_max_s: Seconds = 2.0  # ... or at most this long
+    approach_m: Metres = 0.04  # the gripper comes down onto a target from this height
+    via_tol: Tol = 0.03  # m: Fitts tolerance of a via point (lift, carry) of a movement
+    via_speed: Speed = 0.01  # m/s: at a via point the hand waits until the gripper is this slow
+    via_dwell_s: Seconds = 0.6  # ... or at most this long, then plans the next leg from the view
     # (xy, z) m the participant accepts before acting (x their tol_scale); the physical
     # limits are wider: a grasp works 17 mm off across the fingers, 15 mm along the pads
-    tol_grasp: tuple[float, float] = (0.012, 0.015)  # before grabbing
-    tol_region: tuple[float, float] = (0.02, 0.02)  # before releasing into a region
-    tol_pile: tuple[float, float] = (0.008, 0.012)  # before releasing onto a cube
-    tol_platform: tuple[float, float] = (0.01, 0.012)  # before releasing onto the platform
-    tol_hoop: tuple[float, float] = (0.01, 0.015)  # before dropping into the hoop
-    see_window_s: float = 0.3  # the eye judges the gripper's mean position over this long
-    min_move_m: float = 0.002  # a (sub-)movement shorter than this is not an atomic movement
-    grab_tries: int = 4  # grasps tried before the participant re-plans the whole step
+    tol_grasp: Tolerance = (0.012, 0.015)  # before grabbing
+    tol_region: Tolerance = (0.02, 0.02)  # before releasing into a region
+    tol_pile: Tolerance = (0.008, 0.012)  # before releasing onto a cube
+    tol_platform: Tolerance = (0.01, 0.012)  # before releasing onto the platform
+    tol_hoop: Tolerance = (0.01, 0.015)  # before dropping into the hoop
+    see_window_s: Seconds = 0.3  # the eye judges the gripper's mean position over this long
+    min_move_m: Metres = 0.002  # a (sub-)movement shorter than this is not an atomic movement
+    grab_tries: Tries = 4  # grasps tried before the participant re-plans the whole step
     # each attempt ended by pushing the platform/hoop multiplies the participant's clearance
     # over obstacles by this for the task's later attempts
-    collision_caution: float = 2.0
+    collision_caution: Annotated[float, Interval(ge=0.0, le=100.0)] = 2.0
     keep_log: bool = True  # keep the per-frame log (for rerun and the Likert measures)
     # the task world: "physics" (MuJoCo, pipeline.simulate.physics) or "rules" (world.py)
-    world: str = "rules"
+    world: Literal["physics", "rules"] = "rules"
     mujoco: MujocoConfig = field(default_factory=MujocoConfig)
 
 

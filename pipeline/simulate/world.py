@@ -31,9 +31,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Final
+from typing import Annotated, Final
 
 import numpy as np
+from annotated_types import Interval
 
 from pipeline.simulate.scene import Scene
 
@@ -56,18 +57,25 @@ NOT_ON_TARGET: Final[str] = "cube_not_on_target"
 FAILURES: Final[tuple[str, ...]] = (CUBE_OUTSIDE, PLATFORM_DISPLACED, NOT_ON_TARGET)
 
 
+# ranges of the settings, checked when read from a profile (pipeline.profiles)
+Metres = Annotated[float, Interval(ge=0.0, le=1.0)]
+Speed = Annotated[float, Interval(gt=0.0, le=10.0)]  # m/s
+Scatter = Annotated[float, Interval(ge=0.0, le=10.0)]
+Rate = Annotated[float, Interval(ge=1.0, le=240.0)]  # frames per second
+
+
 @dataclass(frozen=True)
 class PhysicsConfig:
     """Contact and gripper constants of the scene model."""
 
-    finger_speed: float = 0.10  # m/s, within the 2F-85's 20-150 mm/s
-    grasp_tol_y: float = 0.015  # m: pads off the cube's centre along the pad width (y)
-    grasp_tol_z: float = 0.02  # m: pads above or below the cube's centre
-    release_slack: float = 0.004  # m of opening beyond the cube width that lets it go
-    displace_depth: float = 0.004  # m pushed into the platform/hoop that displaces it
-    drop_scatter: float = 0.08  # m of landing scatter per m of drop height (std)
-    bounce_m: float = 0.03  # m: largest extra distance a cube bouncing off lands away
-    fps: float = 30.0  # frames per second of the simulation
+    finger_speed: Speed = 0.10  # m/s, within the 2F-85's 20-150 mm/s
+    grasp_tol_y: Metres = 0.015  # m: pads off the cube's centre along the pad width (y)
+    grasp_tol_z: Metres = 0.02  # m: pads above or below the cube's centre
+    release_slack: Metres = 0.004  # m of opening beyond the cube width that lets it go
+    displace_depth: Metres = 0.004  # m pushed into the platform/hoop that displaces it
+    drop_scatter: Scatter = 0.08  # m of landing scatter per m of drop height (std)
+    bounce_m: Metres = 0.03  # m: largest extra distance a cube bouncing off lands away
+    fps: Rate = 30.0  # frames per second of the simulation
 
 
 @dataclass

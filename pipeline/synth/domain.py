@@ -13,13 +13,22 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, fields, replace
 from importlib import resources
 from pathlib import Path
-from typing import Any, Final
+from typing import Annotated, Any, Final
 
 import numpy as np
+from annotated_types import Interval, Len
 
 from pipeline.errors import UserError
+from pipeline.profiles import Probability
 from pipeline.synth.body import HandShape
 from pipeline.synth.people import Person
+
+Distance = Annotated[float, Interval(ge=0.2, le=10.0)]  # metres from the camera
+Degrees = Annotated[float, Interval(ge=0.0, le=180.0)]
+SignedDegrees = Annotated[float, Interval(ge=-90.0, le=90.0)]
+Factor = Annotated[float, Interval(gt=0.0, le=5.0)]  # a size factor
+Radius = Annotated[float, Interval(gt=0.0, le=0.2)]  # metres
+Weight = Annotated[float, Interval(ge=0.0, le=1e6)]  # relative weight of a sensor profile
 
 AUTHOR_KEYPOSES: Final[Path] = Path(str(resources.files("pipeline.mapping") / "data"
                                         / "author_person.csv"))
@@ -30,27 +39,45 @@ class DomainConfig:
     """Ranges of the randomised factors (profile ``synth.domain``; ``enabled`` false = off)."""
 
     enabled: bool = True
-    distance_m: tuple[float, float] = (0.8, 3.5)  # camera -> body, per episode, uniform
-    teleop_pose_p: float = 0.5  # share of grab/release points in the teleoperation region
-    appearance_p: float = 0.5  # share of episodes whose hand appearance (rotation, palm,
-    # flexion, fingers, thumb, object, residual closure, sleeve) is randomised; the others
-    # keep the upright default hand (distance, sizes, arm positions, sensor: always drawn)
-    spin_deg: float = 90.0  # in-plane hand rotation, episode base uniform +- this
-    spin_wobble_deg: float = 12.0  # OU wobble of the rotation within an episode (std)
-    palm: tuple[float, float, float] = (0.7, 0.2, 0.1)  # P(towards, sideways, away)
-    flexion_deg: tuple[float, float] = (-30.0, 40.0)  # wrist flexion, episode base, uniform
-    spread: tuple[float, float] = (0.3, 1.6)  # finger abduction factor (together .. spread)
-    curl_max: float = 0.3  # partial curl of each finger when open, uniform 0 .. this
-    curl_p: float = 0.3  # chance that an episode's open hand has partial curls
-    thumb_deg: tuple[float, float] = (20.0, 70.0)  # open thumb angle (tucked .. out)
-    hand_scale: tuple[float, float] = (0.85, 1.18)  # hand length & width factor
-    finger_scale: tuple[float, float] = (0.88, 1.12)  # finger length factor
-    forearm_scale: tuple[float, float] = (0.85, 1.5)  # forearm radius (bare arm .. sleeves)
-    object_p: float = 0.25  # chance that a grab closes around an object
-    object_radius_m: tuple[float, float] = (0.015, 0.035)  # held cylinder radius
-    grip_closure: tuple[float, float] = (0.7, 0.95)  # closure of a hand around an object
-    open_closure: tuple[float, float] = (0.0, 0.15)  # residual closure of an open hand
-    sensors: dict[str, float] | None = None  # sensor profile -> weight (None: kinect_v2)
+    # ranges: checked when read from a profile (pipeline.profiles)
+    distance_m: tuple[Distance, Distance] = (0.8, 3.5)  # camera -> body, per episode, uniform
+    teleop_pose_p: Probability = 0.5  # share of grab/release points in the teleoperation
+    #                        region
+    appearance_p: Probability = 0.5  # share of episodes whose hand appearance (rotation,
+    # palm, flexion, fingers, thumb, object, residual closure, sleeve) is randomised; the
+    # others keep the upright default hand (distance, sizes, arm positions, sensor: always
+    # drawn)
+    spin_deg: Degrees = 90.0  # in-plane hand rotation, episode base uniform +- this
+    spin_wobble_deg: Degrees = 12.0  # OU wobble of the rotation within an episode (std)
+    palm: tuple[Probability, Probability, Probability] = (0.7, 0.2, 0.1)  # P(towards,
+    #                        sideways, away)
+    flexion_deg: tuple[SignedDegrees, SignedDegrees] = (-30.0, 40.0)  # wrist flexion,
+    #                        episode base, uniform
+    spread: tuple[Factor, Factor] = (0.3, 1.6)  # finger abduction factor (together ..
+    #                        spread)
+    curl_max: Probability = 0.3  # partial curl of each finger when open, uniform 0 .. this
+    curl_p: Probability = 0.3  # chance that an episode's open hand has partial curls
+    thumb_deg: tuple[Degrees, Degrees] = (20.0, 70.0)  # open thumb angle (tucked .. out)
+    hand_scale: tuple[Factor, Factor] = (0.85, 1.18)  # hand length & width factor
+    finger_scale: tuple[Factor, Factor] = (0.88, 1.12)  # finger length factor
+    forearm_scale: tuple[Factor, Factor] = (0.85, 1.5)  # forearm radius (bare arm ..
+    #                        sleeves)
+    object_p: Probability = 0.25  # chance that a grab closes around an object
+    object_radius_m: tuple[Radius, Radius] = (0.015, 0.035)  # held cylinder radius
+    grip_closure: tuple[Probability, Probability] = (0.7, 0.95)  # closure of a hand around
+    #                        an object
+    open_closure: tuple[Probability, Probability] = (0.0, 0.15)  # residual closure of an
+    #                        open hand
+    sensors: dict[Annotated[str, Len(1, 64)], Weight] | None = None  # sensor profile ->
+    #                        weight (None: kinect_v2)
+
+    def __post_init__(self) -> None:
+        from pipeline.synth.render import SENSORS
+
+        bad = [s for s in (self.sensors or {}) if s not in SENSORS]
+        if bad:
+            raise UserError(f"synth.domain.sensors: unknown sensor profile(s) {bad}; expected "
+                            f"some of {sorted(SENSORS)}")
 
     @classmethod
     def from_dict(cls, d: dict[str, Any] | None) -> DomainConfig:
@@ -62,14 +89,7 @@ class DomainConfig:
             raise UserError(f"synth.domain: unknown keys {sorted(unknown)}; expected some of "
                             f"{sorted(known)}")
         conv = {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
-        cfg = cls(**conv)
-        from pipeline.synth.render import SENSORS
-
-        bad = [s for s in (cfg.sensors or {}) if s not in SENSORS]
-        if bad:
-            raise UserError(f"synth.domain.sensors: unknown sensor profile(s) {bad}; expected "
-                            f"some of {sorted(SENSORS)}")
-        return cfg
+        return cls(**conv)  # sensor names: checked by __post_init__
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)

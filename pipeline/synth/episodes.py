@@ -11,12 +11,14 @@ Labels are the hand's actual closure (closed when more than half way to a fist).
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
+from annotated_types import Interval
 
 from pipeline.episode import Episode, EpisodeMeta
 from pipeline.kinect import FPS, JOINT, KINECT_V2, N_JOINTS, Intrinsics
+from pipeline.profiles import Probability, Seed
 from pipeline.synth.body import BodyPose, camera_from_room, pose_body
 from pipeline.synth.domain import DomainConfig, EpisodeDomain, draw_domain, teleop_point
 from pipeline.synth.people import Person
@@ -31,22 +33,40 @@ from pipeline.synth.render import (
 
 GENERATOR = "pipeline.synth/2"
 
+Rate = Annotated[float, Interval(ge=0.0, le=10.0)]  # events per second
+
 
 @dataclass(frozen=True)
 class SynthConfig:
     """Configuration of the synthetic dataset (the ``synth`` section of a profile)."""
 
-    n_people: int = 7  # people in the dataset (paper: 7)
-    episodes_per_person: int = 2  # episodes per person (paper: 2, one from each side)
-    mean_frames: int = 690  # frames per episode on average (paper: 9668 / 14)
-    closed_threshold: float = 0.5  # closure above which a frame is labelled closed
-    hand_loss_per_s: float = 1 / 12  # rate of right-hand tracking losses (frames -> NaN)
-    body_loss_per_s: float = 1 / 60  # rate of whole-skeleton losses
-    glitch_per_s: float = 1 / 15  # rate of short hand-joint jumps (tracker snapping)
-    left_hand_near_p: float = 0.18  # chance per cycle that the left hand comes up near
-    rest_near_body_p: float = 0.2  # chance per cycle of a pause with the hand near the chest
+    # ranges: checked when read from a profile (pipeline.profiles); an episode of
+    # mean_frames depth frames (424 x 512 x 2 bytes each) is held in memory while written
+    n_people: Annotated[int, Interval(ge=1, le=1000)] = 7  # people in the dataset (paper: 7)
+    episodes_per_person: Annotated[int, Interval(ge=1, le=100)] = 2  # episodes per person
+    #                       (paper: 2, one from each side)
+    mean_frames: Annotated[int, Interval(ge=8, le=10_000)] = 690  # frames per episode on
+    #                       average (paper: 9668 / 14)
+    closed_threshold: Annotated[float, Interval(gt=0.0, lt=1.0)] = 0.5  # closure above which
+    #                       a frame is labelled closed
+    hand_loss_per_s: Rate = 1 / 12  # rate of right-hand tracking losses (frames -> NaN)
+    body_loss_per_s: Rate = 1 / 60  # rate of whole-skeleton losses
+    glitch_per_s: Rate = 1 / 15  # rate of short hand-joint jumps (tracker snapping)
+    left_hand_near_p: Probability = 0.18  # chance per cycle that the left hand comes up near
+    rest_near_body_p: Probability = 0.2  # chance per cycle of a pause with the hand near the
+    #                       chest
     domain: dict[str, Any] | None = None  # domain randomisation (pipeline.synth.domain);
     # None = the original generator's upright Kinect v2 hands
+
+
+@dataclass(frozen=True)
+class SynthSection(SynthConfig):
+    """The schema of a profile's ``synth`` section: the generator's settings, the people seed
+    and the domain randomisation, checked as a :class:`DomainConfig` (the generator is handed
+    the section's dict and builds that config itself)."""
+
+    seed: Seed = 0  # people seed: sample_people(n_people, seed)
+    domain: DomainConfig | None = None  # type: ignore[assignment]
 
 
 def _ou(rng: np.random.Generator, n: int, sigma: float, tau_frames: float) -> np.ndarray:

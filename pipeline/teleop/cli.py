@@ -9,10 +9,14 @@
 from __future__ import annotations
 
 import argparse
-import json
+import os
+import shutil
+import socket
+import subprocess
 import sys
+import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Final
 
 from pipeline.atomic import write_json
 from pipeline.cli import add_force_argument
@@ -24,7 +28,15 @@ from pipeline.teleop.loop import LoopResult, TeleopLoop, run_loop
 from pipeline.teleop.output import TeleopBagWriter
 from pipeline.teleop.sources import FrameSource, ReplaySource
 from study import outputs
+from study.ids import is_id
+from study.jsonio import read_json
 from study.vocabulary import mapping_name
+
+#: the live viewer of ``--spawn``: rerun's default port, listening on the loopback interface
+#: only (``rr.spawn`` starts ``rerun`` without ``--bind``, and the viewer then listens on
+#: 0.0.0.0, so anyone on the network could read or inject the stream)
+VIEWER_PORT: Final[int] = 9876
+VIEWER_BIND: Final[str] = "127.0.0.1"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -82,18 +94,66 @@ def map_of(maps: Path, participant: str | None, listed: dict[str, Any] | None = 
         raise UserError(f"{maps}: no map of participant {participant!r} (maps of "
                         f"{', '.join(sorted(listed)) or 'nobody'}); calibrate {participant} "
                         "first")
-    return maps / str(listed[participant]["file"])
+    entry = listed[participant]
+    name = str(entry.get("file", "")) if isinstance(entry, dict) else ""
+    if not (name.endswith(".json") and is_id(name.removesuffix(".json"))):
+        raise UserError(f"{maps / 'index.json'}: the map of {participant!r} is listed as "
+                        f"{name[:80]!r}; expected a file name <id>.json in {maps}")
+    return maps / name
 
 
 def listed_maps(maps: Path) -> dict[str, Any]:
     """participant -> map entry of a calibrate ``--maps`` folder's index.json."""
     index = maps / "index.json"
     try:
-        listed = json.loads(index.read_text(encoding="utf-8")).get("maps", {})
-    except (OSError, ValueError, AttributeError):
+        listed = read_json(index).get("maps", {})
+    except (UserError, AttributeError):
         raise UserError(f"{index}: missing or unreadable; run python -m pipeline calibrate "
                         f"--maps {maps} first") from None
     return listed if isinstance(listed, dict) else {}
+
+
+def viewer_executable() -> str:
+    """The ``rerun`` viewer on PATH (``--spawn``), or one UserError line saying how to get it."""
+    exe = shutil.which("rerun")
+    if exe is None:
+        raise UserError("--spawn: rerun viewer not found on PATH; it is installed with the "
+                        "project as .venv/bin/rerun (activate .venv or add .venv/bin to PATH), "
+                        "or write --rrd FILE and open it later with .venv/bin/rerun FILE")
+    return exe
+
+
+def viewer_command(exe: str, port: int = VIEWER_PORT) -> list[str]:
+    """The argv that starts the live viewer: rerun.spawn's options, bound to the loopback."""
+    return [exe, f"--port={port}", f"--bind={VIEWER_BIND}", "--memory-limit=75%",
+            "--server-memory-limit=1GiB", "--expect-data-soon"]
+
+
+def _listening(port: int) -> bool:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.settimeout(0.2)
+        return s.connect_ex((VIEWER_BIND, port)) == 0
+
+
+def spawn_viewer(exe: str, port: int = VIEWER_PORT, timeout_s: float = 15.0) -> str:
+    """Start the live viewer listening on 127.0.0.1:``port`` (unless one already listens
+    there) and return the URL a recording connects to."""
+    url = f"rerun+http://{VIEWER_BIND}:{port}/proxy"
+    if _listening(port):
+        return url
+    try:
+        proc = subprocess.Popen(viewer_command(exe, port), stdin=subprocess.DEVNULL,
+                                env={**os.environ, "RERUN_APP_ONLY": "true"},
+                                start_new_session=True)  # detached, as rr.spawn does
+    except OSError as exc:
+        raise UserError(f"--spawn: cannot start the rerun viewer {exe} ({exc})") from None
+    deadline = time.monotonic() + timeout_s
+    while not _listening(port):
+        if proc.poll() is not None or time.monotonic() > deadline:
+            raise UserError(f"--spawn: the rerun viewer ({exe}) did not start listening on "
+                            f"{VIEWER_BIND}:{port}; use --rrd FILE instead")
+        time.sleep(0.1)
+    return url
 
 
 def choose_replay(episodes: list[Path], listed: dict[str, Any] | None) -> Path | None:
@@ -118,6 +178,7 @@ def open_source(args: argparse.Namespace, episode: Path) -> FrameSource:
 def run(args: argparse.Namespace) -> int:
     if args.out.suffix != ".mcap":
         raise UserError(f"--out {args.out}: expected a .mcap file name")
+    viewer = viewer_executable() if args.spawn else None  # refused before anything is written
     inputs = [*args.replay, args.classifier, *(p for p in (args.map, args.maps) if p)]
     for flag, path in (("--out", args.out), ("--out", sidecar(args.out, "latency")),
                        ("--out", sidecar(args.out, "summary")), ("--rrd", args.rrd)):
@@ -171,8 +232,11 @@ def run(args: argparse.Namespace) -> int:
         from pipeline.viz.teleop import RerunSink
 
         name = args.out.stem
-        viz = RerunSink(args.rrd, name, spawn=args.spawn,
-                        keyposes=loaded.workspace.workspace.keyposes)
+        viz = RerunSink(args.rrd, name, keyposes=loaded.workspace.workspace.keyposes)
+        if viewer is not None:  # rr.spawn would bind every interface: our own, on loopback
+            from pipeline.viz.teleop import blueprint
+
+            viz.rec.connect_grpc(spawn_viewer(viewer), default_blueprint=blueprint())
     with TeleopBagWriter(args.out, meta=inputs) as bag:
         sinks = [bag] + ([viz] if viz is not None else [])
         result = run_loop(source, loop, sinks)

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Annotated, Any
+
+from annotated_types import Interval, Len
 
 from pipeline.errors import UserError
 from pipeline.hands import CropConfig
@@ -14,20 +16,27 @@ from pipeline.teleop.filters import GripperConfig, OneEuroConfig
 from pipeline.teleop.safety import SafetyConfig
 from study.vocabulary import TPS_PM, mapping_name
 
+#: a classifier window in frames: the bound of pipeline.classify.models.MAX_WINDOW, written
+#: out because that module imports torch (tests check that the two agree)
+Window = Annotated[int, Interval(ge=1, le=60)]
+
 
 @dataclass(frozen=True)
 class TeleopConfig:
     """Configuration of the loop (the ``teleop`` section of a profile)."""
 
-    mapping: str = TPS_PM  # default pose map: "TPS-PM" or "NA-PM" (aliases tps, napm accepted)
+    # ranges: checked when read from a profile (pipeline.profiles) and by __post_init__
+    mapping: Annotated[str, Len(1, 32)] = TPS_PM  # default pose map: "TPS-PM" or "NA-PM"
+    #                                 (aliases tps, napm accepted)
     crop: CropConfig = field(default_factory=CropConfig)  # hand crop (paper §5.1)
-    window: int | None = None  # required classifier window n (frames); None = the model's own
+    window: Window | None = None  # required classifier window n (frames); None = the model's
+    #                                 own
     one_euro: OneEuroConfig = field(default_factory=OneEuroConfig)  # hand-position filter
     gripper: GripperConfig = field(default_factory=GripperConfig)  # hysteresis + debounce
     safety: SafetyConfig = field(default_factory=SafetyConfig)  # step limit, clamp tolerance
     # torch intra-op threads of the classifier: one frame is too little work to split, and
     # threads that wait on each other on a busy machine cost 10-20 ms a frame
-    torch_threads: int = 1
+    torch_threads: Annotated[int, Interval(ge=1, le=256)] = 1
 
     def __post_init__(self) -> None:
         # one spelling from here on (frozen dataclass: set through object.__setattr__)
@@ -54,4 +63,4 @@ def config_from_dict(data: dict[str, Any], where: str = "teleop") -> TeleopConfi
 
 def load_config(profile: str) -> TeleopConfig:
     """The ``teleop`` section of a profile as a :class:`TeleopConfig`."""
-    return config_from_dict(profile_section(profile, "teleop"), f"profile {profile!r} teleop")
+    return config_from_dict(profile_section(profile, "teleop"), f"profile {profile}: teleop")

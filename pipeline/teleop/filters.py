@@ -21,20 +21,27 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
-from typing import Final
+from typing import Annotated, Final
+
+from annotated_types import Interval
 
 from pipeline.errors import UserError
 
 _TWO_PI: Final[float] = 2.0 * math.pi
+
+# ranges of the settings, checked when read from a profile (pipeline.profiles)
+Hertz = Annotated[float, Interval(gt=0.0, le=1000.0)]
+Probability = Annotated[float, Interval(ge=0.0, le=1.0)]
 
 
 @dataclass(frozen=True)
 class OneEuroConfig:
     """Parameters of the One-Euro filter (Casiez et al. 2012); units for a signal in metres."""
 
-    min_cutoff_hz: float = 0.5  # cutoff at rest: lower = less jitter when still, more lag
-    beta: float = 4.0  # cutoff gain per m/s of speed: higher = less lag when moving
-    d_cutoff_hz: float = 1.0  # cutoff of the speed estimate (the paper's recommended 1 Hz)
+    min_cutoff_hz: Hertz = 0.5  # cutoff at rest: lower = less jitter when still, more lag
+    beta: Annotated[float, Interval(ge=0.0, le=1e4)] = 4.0  # cutoff gain per m/s of speed:
+    #                                                        higher = less lag when moving
+    d_cutoff_hz: Hertz = 1.0  # cutoff of the speed estimate (the paper's recommended 1 Hz)
 
     def __post_init__(self) -> None:
         for name in ("min_cutoff_hz", "d_cutoff_hz"):
@@ -104,16 +111,18 @@ class OneEuroFilter:
 class GripperConfig:
     """Gripper state machine: a low-pass on P(closed), hysteresis thresholds, a debounce."""
 
-    close_above: float = 0.7  # P(closed) at or above which the hand reads as closed
-    open_below: float = 0.3  # P(closed) at or below which it reads as open (in between: keep)
-    debounce_frames: int = 3  # a new state must be read this many frames in a row to command it
+    close_above: Probability = 0.7  # P(closed) at or above which the hand reads as closed
+    open_below: Probability = 0.3  # P(closed) at or below which it reads as open (in
+    #                                between: keep)
+    debounce_frames: Annotated[int, Interval(ge=1, le=300)] = 3  # a new state must be read
+    #                                this many frames in a row to command it
     # weight of the newest P(closed) in a first-order low-pass before the hysteresis
     # (p_s = w p + (1 - w) p_s, restarted when the hand is lost); 1 = no filter
-    smoothing: float = 1.0
+    smoothing: Annotated[float, Interval(gt=0.0, le=1.0)] = 1.0
     initial_closed: bool = False  # commanded state before the first reading (open)
     # the plain reading "closed" is P(closed) >= this; a command that differs from it is
     # flagged DEBOUNCED (the decision threshold a per-user calibration may move)
-    decision_threshold: float = 0.5
+    decision_threshold: Probability = 0.5
 
     def __post_init__(self) -> None:
         if not (0.0 <= self.open_below <= self.close_above <= 1.0):

@@ -21,9 +21,10 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, field
 from enum import IntFlag
-from typing import Protocol
+from typing import Annotated, Protocol
 
 import numpy as np
+from annotated_types import Interval
 
 from pipeline.errors import UserError
 
@@ -51,8 +52,11 @@ class Workspace(Protocol):
 class SafetyConfig:
     """Safety rules of the loop."""
 
-    max_step_m: float = 0.05  # largest move per frame, metres (0.05 m at 30 FPS = 1.5 m/s)
-    clamp_tol_m: float = 1e-6  # a clamp moving the target less than this is not an intervention
+    # ranges: checked when read from a profile (pipeline.profiles) and by __post_init__
+    max_step_m: Annotated[float, Interval(gt=0.0, le=10.0)] = 0.05  # largest move per frame,
+    #                               metres (0.05 m at 30 FPS = 1.5 m/s)
+    clamp_tol_m: Annotated[float, Interval(ge=0.0, le=1.0)] = 1e-6  # a clamp moving the
+    #                               target less than this is not an intervention
 
     def __post_init__(self) -> None:
         if not (isinstance(self.max_step_m, int | float) and math.isfinite(self.max_step_m)

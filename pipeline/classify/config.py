@@ -1,0 +1,131 @@
+"""The schema of a profile's ``classifier`` section (checked by :mod:`pipeline.profiles`).
+
+The section is read by several modules (:mod:`pipeline.classify.grid` for the grids,
+:mod:`~pipeline.classify.deployed` for ``deploy`` and ``augment``,
+:mod:`~pipeline.classify.generalise` for ``generalisation``), each building its own
+configuration from it; this schema gathers their dataclasses so that the whole section is
+checked, with types, ranges and the names of its keys, before any of them reads it. The
+grid axes are bounded by the model bounds of :mod:`pipeline.classify.models`, so a grid
+never holds a configuration that could not be built.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Annotated, Literal
+
+from annotated_types import Interval, Len
+
+from pipeline.classify.augment import AugmentConfig
+from pipeline.classify.generalise import GeneralisationConfig
+from pipeline.classify.models import (
+    CNNConfig,
+    Dense,
+    DropoutP,
+    Filters,
+    Kernels,
+    LRCNConfig,
+    Units,
+    Window,
+)
+from pipeline.classify.train import TrainConfig
+from pipeline.errors import UserError
+from pipeline.profiles import Label, Seed, partial
+
+#: most configurations in one family's grid (the paper's CNN grid has 1,440)
+MAX_GRID_CONFIGS = 20_000
+
+#: training settings that override others (``classifier.train``, a family's ``train``, the
+#: deploy section's): merged before a TrainConfig is built, so no check across fields here
+PartialTrain = partial(TrainConfig)
+#: ``classifier.augment`` and a deployed family's ``augment`` (merged over it)
+PartialAugment = partial(AugmentConfig, enabled=bool)
+
+Axis = Len(1, 64)  # values of one grid axis
+
+
+def _check_grid(family: str, *axes: tuple) -> None:
+    n = math.prod(len(a) for a in axes)
+    if n > MAX_GRID_CONFIGS:
+        raise UserError(f"classifier.{family}: the grid has {n:,} configurations; expected "
+                        f"at most {MAX_GRID_CONFIGS:,}")
+
+
+@dataclass(frozen=True)
+class CNNGrid:
+    """``classifier.cnn``: the axes of the CNN grid (paper Table 1: F, S, D, P)."""
+
+    kernels: Annotated[tuple[Kernels, ...], Axis]
+    filters: Annotated[tuple[Filters, ...], Axis]
+    dense: Annotated[tuple[tuple[Dense, Dense], ...], Axis]
+    dropout: Annotated[tuple[tuple[DropoutP, DropoutP], ...], Axis]
+    train: PartialTrain | None = None
+
+    def __post_init__(self) -> None:
+        _check_grid("cnn", self.kernels, self.filters, self.dense, self.dropout)
+
+
+@dataclass(frozen=True)
+class LRCNGrid:
+    """``classifier.lrcn``: the axes of the LRCN grid (paper Table 2) and its window n."""
+
+    kernels: Annotated[tuple[Kernels, ...], Axis]
+    filters: Annotated[tuple[Filters, ...], Axis]
+    units: Annotated[tuple[Units, ...], Axis]
+    dropout: Annotated[tuple[tuple[DropoutP, DropoutP], ...], Axis]
+    n: Window = 15
+    train: PartialTrain | None = None
+
+    def __post_init__(self) -> None:
+        _check_grid("lrcn", self.kernels, self.filters, self.units, self.dropout)
+
+
+@dataclass(frozen=True)
+class DeployCNN:
+    """``classifier.deploy.cnn``: the deployed CNN's configuration and training."""
+
+    config: Literal["selected", "paper"] | CNNConfig = "selected"
+    train: PartialTrain | None = None
+    augment: PartialAugment | None = None
+    features_from: Label | None = None  # checked by pipeline.classify.deployed
+
+
+@dataclass(frozen=True)
+class DeployLRCN:
+    """``classifier.deploy.lrcn``: the deployed LRCN's configuration and training."""
+
+    config: Literal["selected", "paper"] | LRCNConfig = "selected"
+    train: PartialTrain | None = None
+    augment: PartialAugment | None = None
+    features_from: Label | None = None
+
+
+@dataclass(frozen=True)
+class DeploySection:
+    """``classifier.deploy`` (:mod:`pipeline.classify.deployed`)."""
+
+    augment: bool = True
+    train: PartialTrain | None = None
+    cnn: DeployCNN | None = None
+    lrcn: DeployLRCN | None = None
+
+
+@dataclass(frozen=True)
+class ClassifierSection:
+    """A profile's ``classifier`` section."""
+
+    seed: Seed = 0
+    protocols: Annotated[tuple[Literal["episode", "person"], ...], Len(1, 2)] = (
+        "episode", "person")
+    test_n: Window | None = None
+    train: PartialTrain | None = None
+    cnn: CNNGrid | None = None
+    lrcn: LRCNGrid | None = None
+    seqlen: Annotated[tuple[Window, ...], Len(0, 16)] = ()
+    top: Annotated[int, Interval(ge=1, le=10_000)] = 10
+    search: Literal["full", "halving"] = "full"
+    finding_seeds: Annotated[tuple[Seed, ...], Len(0, 16)] = ()
+    augment: PartialAugment | None = None
+    deploy: DeploySection | None = None
+    generalisation: GeneralisationConfig | None = None
