@@ -13,6 +13,9 @@ import itertools
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
+# the schema profile_section checks this section against: imported here so that the grid's
+# Make prerequisites (tools/deps.py follows imports) include it
+from pipeline.classify.config import ClassifierSection  # noqa: F401
 from pipeline.classify.models import CNNConfig, LRCNConfig, ModelConfig, config_from_dict
 from pipeline.classify.train import TrainConfig
 from pipeline.errors import UserError
@@ -77,13 +80,7 @@ def _pairs(v: Any, what: str) -> tuple:
 
 def load_classifier_profile(name: str) -> ClassifierProfile:
     """Read and check the ``classifier`` section of profile ``name``."""
-    sec = profile_section(name, "classifier")
-    known = {"seed", "protocols", "test_n", "train", "cnn", "lrcn", "seqlen", "top", "search",
-             "finding_seeds", "augment", "deploy",
-             "generalisation"}  # the last three: pipeline.classify.deployed and .generalise
-    unknown = set(sec) - known
-    if unknown:
-        raise UserError(f"profile {name!r} classifier: unknown keys {sorted(unknown)}")
+    sec = profile_section(name, "classifier")  # checked against ClassifierSection
     protocols = tuple(sec.get("protocols", PROTOCOLS))
     bad = [p for p in protocols if p not in PROTOCOLS]
     if bad or not protocols or len(set(protocols)) != len(protocols):

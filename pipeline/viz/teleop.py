@@ -52,14 +52,14 @@ class RerunSink:
 
     Parameters
     ----------
-    rrd : path of the ``.rrd`` to write, or None with ``spawn=True`` for a live viewer.
+    rrd : path of the ``.rrd`` to write, or None (a live viewer connected by the caller).
     name : recording id suffix (e.g. ``syn01_e1_tps``).
     keyposes : (m, 3) robot keyposes bounding the workspace, drawn once (static).
     """
 
     stage = "viz"
 
-    def __init__(self, rrd: str | Path | None, name: str, spawn: bool = False,
+    def __init__(self, rrd: str | Path | None, name: str,
                  keyposes: np.ndarray | None = None) -> None:
         self.rec = rr.RecordingStream(APP_ID, recording_id=f"teleop-{name}")
         if rrd is not None:
@@ -68,8 +68,6 @@ class RerunSink:
             self.rec.save(self.path, default_blueprint=blueprint())
         else:
             self.path = None
-        if spawn:
-            self.rec.spawn(default_blueprint=blueprint())
         rec = self.rec
         rec.log("robot", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         if keyposes is not None:
