@@ -149,7 +149,9 @@ def run(args: argparse.Namespace) -> int:
     from pipeline.classify.study import run_study
 
     work = args.work or Path("dataset/derived/grid") / Path(prof.name).stem
-    for flag, folder in (("--work", work), ("--tables", args.tables), ("--models", args.models)):
+    # the generalisation figures go beside the tables, into TABLES/../figures
+    for flag, folder in (("--work", work), ("--tables", args.tables), ("--models", args.models),
+                         ("--tables", args.tables.parent / "figures")):
         outputs.claim_dir(folder, "pipeline grid", inputs=[args.hands], flag=flag)
     data = load_hands(args.hands)
     prof = check_folds(prof, data.index)
