@@ -13,7 +13,11 @@ import (decode, body matching, writing the episode). Prints and writes
 the imported episode held in memory (uncompressed chunks, the import's default), so
 ``import_over_decode_plus_write`` shows what the import adds beyond reading the bag and
 writing the episode; "body" times decoding the body stream alone (the JSON file, or the
-bag's MarkerArray topic through rosbags), for ``import_over_decode_with_body``.
+bag's MarkerArray topic through rosbags), for ``import_over_decode_with_body``. The body
+plausibility check (pipeline/importers/plausible.py) is measured side by side: the import
+against the same import with the check replaced by a no-op (``import_without_check_s``),
+interleaved, and the check's own time inside the import (``body_check_s``);
+``body_check_over_import`` (goal <= 0.05) is their share of the import.
 """
 
 from __future__ import annotations
@@ -44,6 +48,7 @@ from _fixtures_import import (  # noqa: E402
 )
 
 from pipeline.episode import read_episode, write_episode  # noqa: E402
+from pipeline.importers import assemble  # noqa: E402
 from pipeline.importers.assemble import (  # noqa: E402
     ImportOptions,
     body_from_bag,
@@ -77,6 +82,18 @@ def body_only(bag_path: Path, body_file: Path | None) -> None:
         body_from_bag(bag, ImportOptions("b1", "e1"))
 
 
+def import_without_check(bag: Path, out: Path, opts: ImportOptions) -> float:
+    """The import's time with the body plausibility check replaced by a no-op."""
+    real = assemble.check_body_depth
+    assemble.check_body_depth = lambda joints, *a, **k: None  # type: ignore[assignment]
+    try:
+        t = time.perf_counter()
+        import_recording([bag], out, opts)
+        return time.perf_counter() - t
+    finally:
+        assemble.check_body_depth = real
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=Path("bench/results/import.json"))
@@ -102,10 +119,10 @@ def main() -> None:
             write_json(work / "k4abt.json", k4abt_json(ep)))
         result: dict = {"frames_per_layout": args.frames, "repeats": args.repeats,
                         "layouts": {}}
-        tot_dec = tot_imp = tot_body = 0.0
+        tot_dec = tot_imp = tot_body = tot_nochk = tot_chk = 0.0
         for name, (bag, topic, body_file) in layouts.items():
             decode_only(bag, topic)  # warm the page cache and imports
-            t_dec, t_imp, t_wr, t_body = [], [], [], []
+            t_dec, t_imp, t_wr, t_body, t_nochk, t_chk = [], [], [], [], [], []
             for r in range(args.repeats):  # interleaved so all see the same machine state
                 t = time.perf_counter()
                 n = decode_only(bag, topic)
@@ -113,16 +130,23 @@ def main() -> None:
                 t = time.perf_counter()
                 body_only(bag, body_file)
                 t_body.append(time.perf_counter() - t)
+                opts = ImportOptions("b1", f"{name.replace('_', '')}{r}", body_file=body_file)
+                if r % 2:  # with and without the body check, each first in turn
+                    t_nochk.append(import_without_check(bag, work / "nocheck", opts))
                 t = time.perf_counter()
-                done = import_recording([bag], work / "out", ImportOptions(
-                    "b1", f"{name.replace('_', '')}{r}", body_file=body_file))
+                done = import_recording([bag], work / "out", opts)
                 t_imp.append(time.perf_counter() - t)
+                t_chk.append(done["body_check_s"])
+                if not r % 2:
+                    t_nochk.append(import_without_check(bag, work / "nocheck", opts))
                 episode = read_episode(done["target"])
                 t = time.perf_counter()
                 write_episode(work / "write" / f"w{r}.mcap", episode, compression="none")
                 t_wr.append(time.perf_counter() - t)
             dec, imp, wr, body = min(t_dec), min(t_imp), min(t_wr), min(t_body)
+            nochk, chk = min(t_nochk), float(np.median(t_chk))
             tot_dec, tot_imp, tot_body = tot_dec + dec, tot_imp + imp, tot_body + body
+            tot_nochk, tot_chk = tot_nochk + nochk, tot_chk + chk
             result["layouts"][name] = {"frames": n, "decode_s": round(dec, 3),
                                        "body_decode_s": round(body, 3),
                                        "import_s": round(imp, 3), "write_s": round(wr, 3),
@@ -130,10 +154,16 @@ def main() -> None:
                                                                              3),
                                        "import_over_decode_plus_write": round(imp / (dec + wr),
                                                                               3),
+                                       "import_without_check_s": round(nochk, 3),
+                                       "body_check_s": round(chk, 4),
+                                       "body_check_over_import": round(chk / imp, 4),
                                        "import_fps": round(n / imp, 1),
                                        "import_over_decode": round(imp / dec, 3)}
         result["import_over_decode"] = round(tot_imp / tot_dec, 3)
         result["import_over_decode_with_body"] = round(tot_imp / (tot_dec + tot_body), 3)
+        # the plausibility check's share of the import: its own time, and side by side
+        result["body_check_over_import"] = round(tot_chk / tot_imp, 4)
+        result["import_over_import_without_check"] = round(tot_imp / tot_nochk, 3)
     finally:
         shutil.rmtree(work, ignore_errors=True)
     args.out.parent.mkdir(parents=True, exist_ok=True)
@@ -143,6 +173,9 @@ def main() -> None:
               f"{r['import_over_decode']}")
     print(f"import/decode overall = {result['import_over_decode']} (goal <= 1.3); "
           f"import/(decode of depth and body) = {result['import_over_decode_with_body']}")
+    print(f"body plausibility check: {100 * result['body_check_over_import']:.2f} % of the "
+          f"import (goal <= 5 %); import with/without it = "
+          f"{result['import_over_import_without_check']}")
 
 
 if __name__ == "__main__":

@@ -75,9 +75,10 @@ def test_xtion_with_a_body_of_another_time_says_both_ranges(tmp_path, capsys):
 @pytest.mark.parametrize("bag", XTION, ids=lambda p: p.stem)
 def test_xtion_depth_decodes_to_metres(bag, tmp_path, capsys):
     out = tmp_path / "out"
+    # the kinectron body is another recording's: --force-body past the plausibility check
     code, stdout, err = run_import(capsys, bag, "--body", KINECTRON, "--body-time-offset",
-                                   "start", "--out", out, "--participant", "p1", "--episode",
-                                   "e1")
+                                   "start", "--force-body", "--out", out, "--participant", "p1",
+                                   "--episode", "e1")
     assert code == 0, err
     ep = read_episode(out / "p1_e1.mcap")
     assert ep.depth_mm.shape == (1, 480, 640)
@@ -99,7 +100,8 @@ def test_xtion_depth_decodes_to_metres(bag, tmp_path, capsys):
 def test_realsense_mono16_depth_units(tmp_path, capsys):
     out = tmp_path / "out"
     code, _, err = run_import(capsys, REALSENSE, "--body", KINECTRON, "--body-time-offset",
-                              "start", "--out", out, "--participant", "p1", "--episode", "e1")
+                              "start", "--force-body", "--out", out, "--participant", "p1",
+                              "--episode", "e1")
     assert code == 0, err
     ep = read_episode(out / "p1_e1.mcap")
     assert ep.depth_mm.shape == (2, 480, 640)
@@ -122,8 +124,8 @@ def test_azure_kinect_mkv_with_k4abt_body(tmp_path, capsys):
     fake.joints[..., 2] = 1.5
     body = write_json(tmp_path / "body.json", k4abt_json(fake))
     out = tmp_path / "out"
-    code, _, err = run_import(capsys, MKV, "--body", body, "--out", out, "--participant",
-                              "p1", "--episode", "e1")
+    code, _, err = run_import(capsys, MKV, "--body", body, "--force-body", "--out", out,
+                              "--participant", "p1", "--episode", "e1")
     assert code == 0, err
     ep = read_episode(out / "p1_e1.mcap")
     import av
@@ -156,8 +158,8 @@ def test_kinectron_body_json_reads_hand_states():
 
 def test_existing_target_needs_force(tmp_path, capsys):
     out = tmp_path / "out"
-    args = [XTION[3], "--body", KINECTRON, "--body-time-offset", "start", "--out", out,
-            "--participant", "p1", "--episode", "e1"]
+    args = [XTION[3], "--body", KINECTRON, "--body-time-offset", "start", "--force-body",
+            "--out", out, "--participant", "p1", "--episode", "e1"]
     assert run_import(capsys, *args)[0] == 0
     before = (out / "p1_e1.mcap").read_bytes()
     code, _, err = run_import(capsys, *args[:-1], "e1")

@@ -65,8 +65,9 @@ def test_azure_kinect_ros_driver_markers(tmp_path):
     ref = write_episode(tmp_path / "ref" / "p1_e1.mcap", ep)
     assert_same_crops(s["target"], ref)
     # the passer-by (body 2, first two frames) on request
+    # (tracked in two of four frames, 0.3 m behind the depth: --force-body past the check)
     other = read_episode(import_recording([bag], tmp_path / "out", ImportOptions(
-        "p1", "e2", body_id="2"))["target"])
+        "p1", "e2", body_id="2", force_body=True))["target"])
     np.testing.assert_allclose(other.joints[:2], ep.joints[:2] + [0.6, 0, 0.3], atol=1e-12,
                                equal_nan=True)
     assert np.isnan(other.joints[2:]).all()
@@ -201,7 +202,7 @@ def test_depth_decoding_rules():
     ok = [0, 1, 3]
     np.testing.assert_allclose(mm[0, ok] / 1000.0, d[0, ok], rtol=4e-3)  # step d^2 / 10100
     with pytest.raises(ImportFailure, match="not supported"):
-        compressed_to_mm(Msg(format="16UC1; compressedDepth rvl", data=payload), "x")
+        compressed_to_mm(Msg(format="16UC1; compressedDepth zstd", data=payload), "x")
     with pytest.raises(ImportFailure, match="PNG"):
         compressed_to_mm(Msg(format="16UC1; compressedDepth png",
                              data=np.zeros(40, np.uint8)), "x")

@@ -38,9 +38,11 @@ from pipeline.importers.depth import (
     scaled_intrinsics,
 )
 from pipeline.importers.frames import LazyDepth
+from pipeline.importers.intrinsics import GivenIntrinsics, parse_intrinsics
 from pipeline.importers.labels import labels_from_csv, labels_from_messages
 from pipeline.importers.matching import frame_period_ns, match_to_frames, take
 from pipeline.importers.mkv import read_mkv_depth
+from pipeline.importers.plausible import check_body_depth, check_has_body
 from pipeline.kinect import Intrinsics
 from study import outputs
 
@@ -70,8 +72,10 @@ class ImportOptions:
     fps: float | None = None
     depth_unit_m: float | None = None
     calibration: Path | None = None
+    intrinsics: list[str] | None = None  # fx fy cx cy [width height], or a calibration YAML
     compression: str = "none"  # the episode's chunk compression (pipeline.rosmsg.COMPRESSIONS)
     force: bool = False
+    force_body: bool = False  # import a body that disagrees with the depth (plausible.py)
 
 
 @dataclass
@@ -112,8 +116,9 @@ def target_path(out: Path, opts: ImportOptions, sources: list[Path]) -> Path:
     check_id("participant", opts.participant)
     check_id("episode", opts.episode)
     target = Path(out) / f"{opts.participant}_{opts.episode}.mcap"
-    inputs = [*sources, *(p for p in (opts.body_file, opts.labels_csv, opts.calibration)
-                          if p is not None)]
+    given = [Path(opts.intrinsics[0])] if opts.intrinsics and len(opts.intrinsics) == 1 else []
+    inputs = [*sources, *given, *(p for p in (opts.body_file, opts.labels_csv, opts.calibration)
+                                  if p is not None)]
     # an episode is added to the folder (dataset/recordings is its documented place)
     return outputs.claim_file(target, "pipeline import", force=opts.force, inputs=inputs,
                               data_root_ok=True)
@@ -128,16 +133,29 @@ def depth_topic(bag: Bag, opts: ImportOptions) -> str:
 
 
 def bag_depth(bag: Bag, opts: ImportOptions) -> Depth:
-    """Depth frames and intrinsics of a bag's depth stream."""
+    """Depth frames and intrinsics of a bag's depth stream: the CameraInfo of any SOURCE
+    (the one beside the depth topic), else ``--intrinsics``."""
     topic = depth_topic(bag, opts)
     info_topic = bag.by_type(opts.info_topic, (CAMERA_INFO,), "--info-topic", near=topic)
+    given: GivenIntrinsics | None = None
+    if info_topic is not None and opts.intrinsics:
+        raise ImportFailure(f"{bag.name}: has a camera info ({info_topic}) and --intrinsics was "
+                            "given too; drop --intrinsics to use the camera info, or name "
+                            "another with --info-topic")
     if info_topic is None:
-        raise ImportFailure(f"{bag.name}: no camera info (sensor_msgs/CameraInfo) for the "
-                            f"depth stream {topic}; {bag.listing()}")
-    info = bag.first(info_topic)
-    if info is None:
-        raise ImportFailure(f"{bag.name}: {info_topic} holds no message")
-    intr = intrinsics_from_info(info, f"{bag.name}: {info_topic}")
+        if not opts.intrinsics:
+            raise ImportFailure(f"{bag.name}: no camera info (sensor_msgs/CameraInfo) for the "
+                                f"depth stream {topic}; give the depth camera's intrinsics with "
+                                "--intrinsics fx fy cx cy [width height] or a camera_calibration "
+                                f"YAML, or a bag that has one as another SOURCE; "
+                                f"{bag.listing()}")
+        given = parse_intrinsics(opts.intrinsics)
+        intr = None
+    else:
+        info = bag.first(info_topic)
+        if info is None:
+            raise ImportFailure(f"{bag.name}: {info_topic} holds no message")
+        intr = intrinsics_from_info(info, f"{bag.name}: {info_topic}")
     unit = opts.depth_unit_m if opts.depth_unit_m is not None else _depth_unit(bag, topic)
     compressed = bag.topics[topic] == COMPRESSED
     where = f"{bag.name}: {topic}"
@@ -146,16 +164,24 @@ def bag_depth(bag: Bag, opts: ImportOptions) -> Depth:
         raise ImportFailure(f"{where}: holds no depth frames")
 
     def decode(msg: Any) -> np.ndarray:
-        return compressed_to_mm(msg, where) if compressed else image_to_mm(msg, where, unit)
+        return compressed_to_mm(msg, where, unit) if compressed \
+            else image_to_mm(msg, where, unit)
 
     stamps = [s for s, _ in pairs]
     # PNG decoding releases the GIL: one thread a core; a raw frame is a view, one is enough
     workers = min(4, os.cpu_count() or 1) if compressed else 1
     frames = LazyDepth([m for _, m in pairs], decode, where, workers=workers)
+    bag.on_close(frames.close)  # a refusal before the writer ends its decoding threads too
     h, w = frames.shape[1:]
+    if given is not None:
+        intr, source = given.for_size(w, h), given.source
+        extra = {"depth_topic": topic, "intrinsics": source}
+    else:
+        assert intr is not None
+        source = f"camera info {info_topic}"
+        extra = {"depth_topic": topic, "info_topic": str(info_topic), "intrinsics": source}
     intr = scaled_intrinsics(intr, w, h, where)
-    extra = {"depth_topic": topic, "info_topic": info_topic}
-    if bag.topics[topic] != COMPRESSED and frames:
+    if frames and (bag.topics[topic] != COMPRESSED or "mono16" in str(pairs[0][1].format)):
         extra["depth_unit_m"] = repr(unit)
     return Depth(np.array(stamps, np.int64), frames, intr, bag.name, extra)
 
@@ -220,18 +246,32 @@ def import_recording(sources: list[Path], out: Path, opts: ImportOptions) -> dic
     """Import ``sources`` (one recording) as ``out/<participant>_<episode>.mcap``."""
     t_start = time.perf_counter()
     check_options(opts)
-    target = target_path(out, opts, [Path(s) for s in sources])
-    if not sources:
-        raise ImportFailure("import: no recording given")
     sources = [Path(s) for s in sources]
+    body_only = not sources and opts.kind == "calibration" and opts.body_file is not None
+    if not sources and not body_only:
+        raise ImportFailure("import: no recording given; give a depth SOURCE (a bag or an "
+                            ".mkv), or --kind calibration --body FILE for a body-only "
+                            "calibration session")
     for s in sources:
         if s.suffix.lower() in (".json", ".skeleton"):
             raise ImportFailure(f"{s}: is a body file, not a depth recording; give it with "
                                 "--body beside the recording")
-    is_mkv = sources[0].suffix.lower() == ".mkv"
+    is_mkv = bool(sources) and sources[0].suffix.lower() == ".mkv"
     if is_mkv and len(sources) > 1:
         raise ImportFailure(f"{sources[0]}: an Azure Kinect .mkv is imported on its own")
-    bag = None if is_mkv else Bag(sources)
+    if opts.calibration is not None and not is_mkv:
+        raise ImportFailure(f"--calibration {opts.calibration}: is the Azure Kinect "
+                            "calibration.json of an .mkv; for a bag without a camera info give "
+                            "--intrinsics fx fy cx cy [width height] or a camera_calibration "
+                            "YAML")
+    if opts.intrinsics and is_mkv:
+        raise ImportFailure(f"--intrinsics: {sources[0]} carries its calibration; give another "
+                            "one with --calibration calibration.json")
+    if opts.intrinsics and opts.kind == "calibration":
+        raise ImportFailure("--intrinsics: a calibration episode keeps no depth, so no "
+                            "intrinsics; drop --intrinsics")
+    target = target_path(out, opts, sources)
+    bag = None if is_mkv or body_only else Bag(sources)
     try:
         return _import(bag, sources, target, opts, t_start)
     finally:
@@ -241,7 +281,7 @@ def import_recording(sources: list[Path], out: Path, opts: ImportOptions) -> dic
 
 def _import(bag: Bag | None, sources: list[Path], target: Path, opts: ImportOptions,
             t_start: float) -> dict[str, Any]:
-    name = bag.name if bag is not None else str(sources[0])
+    name = bag.name if bag is not None else str(sources[0] if sources else opts.body_file)
     if bag is not None:
         # a missing depth stream is named before the body is read; the streams the import
         # reads are then decoded in one pass over the bag
@@ -265,7 +305,7 @@ def _import(bag: Bag | None, sources: list[Path], target: Path, opts: ImportOpti
         else:
             mkv = read_mkv_depth(sources[0], opts.calibration)
             depth = Depth(mkv.stamps_ns, mkv.depth_mm, mkv.intrinsics, name,
-                          {"depth_mode": mkv.mode})
+                          {"depth_mode": mkv.mode, "intrinsics": mkv.calibration})
         order = _sorted_frames(depth.stamps_ns, name)
         stamps = depth.stamps_ns[order]
         frames = depth.frames if isinstance(depth.frames, LazyDepth) \
@@ -275,9 +315,19 @@ def _import(bag: Bag | None, sources: list[Path], target: Path, opts: ImportOpti
                               f"the depth frames of {name}",
                               hint="align them with --body-time-offset (seconds or 'start')")
         joints = take(body.joints, idx, np.nan)
+        # the body checked against the depth before anything is written (plausible.py)
+        t_check = time.perf_counter()
+        sample = frames.sample if isinstance(frames, LazyDepth) \
+            else (lambda ts: [frames[t] for t in ts])
+        check = check_body_depth(joints, sample, depth.intrinsics, name, opts.force_body)
+        # the check's own time: the frames it decodes are the writer's, not decoded again
+        check_s = time.perf_counter() - t_check - (check.decode_s if check else 0.0)
     else:
         stamps, joints, idx = body.stamps_ns, body.joints, np.arange(len(body.stamps_ns))
         frames = None
+        t_check = time.perf_counter()
+        check_has_body(joints, f"{name}: body {body.source}")
+        check_s, check = time.perf_counter() - t_check, None
     hand_states = None
     if body.hand_state is not None and (body.hand_state != UNKNOWN).any():
         hand_states = take(body.hand_state, idx, UNKNOWN)
@@ -296,6 +346,12 @@ def _import(bag: Bag | None, sources: list[Path], target: Path, opts: ImportOpti
                                                                               .split(":")[0]).name}
     if depth is not None:
         extra.update(depth.extra)
+    else:
+        extra["depth"] = "none"  # a calibration episode keeps the skeleton and prompts only
+    if check is not None:
+        extra.update(check.as_extra())
+        if opts.force_body:
+            extra["body_check"] = "forced (--force-body): " + extra["body_check"]
     meta = EpisodeMeta(opts.participant, opts.episode, float(fps), opts.kind, "", None,
                        len(stamps), extra)
     episode = Episode(
@@ -314,8 +370,13 @@ def _import(bag: Bag | None, sources: list[Path], target: Path, opts: ImportOpti
     return {"target": str(target), "frames": len(stamps), "with_body": int(tracked.sum()),
             "labelled": 0 if labels is None else int((labels != UNKNOWN).sum()),
             "hand_states": hand_states is not None,
+            "depth": depth is not None, "body_only": bag is None and depth is None
+            and not sources,
+            "intrinsics": depth.extra.get("intrinsics", depth.source) if depth is not None
+            else None,
             "width": episode.intrinsics.width, "height": episode.intrinsics.height,
-            "fx": episode.intrinsics.fx, "seconds": round(time.perf_counter() - t_start, 3)}
+            "fx": episode.intrinsics.fx, "body_check_s": round(check_s, 6),
+            "seconds": round(time.perf_counter() - t_start, 3)}
 
 
 def _labels(bag: Bag | None, opts: ImportOptions, stamps: np.ndarray) -> np.ndarray | None:
@@ -323,8 +384,8 @@ def _labels(bag: Bag | None, opts: ImportOptions, stamps: np.ndarray) -> np.ndar
         return labels_from_csv(opts.labels_csv, stamps, opts.kind)
     if opts.labels_topic is not None:
         if bag is None:
-            raise ImportFailure("--labels-topic needs a bag; give the labels of an .mkv with "
-                                "--labels-csv")
+            raise ImportFailure("--labels-topic needs a bag; give the labels of an .mkv or "
+                                "of a body file alone with --labels-csv")
         topic = bag.named(opts.labels_topic, LABEL_TYPES, "--labels-topic")
         return labels_from_messages(bag.messages(topic), stamps, opts.kind,
                                     f"{bag.name}: {topic}")

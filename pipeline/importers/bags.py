@@ -6,7 +6,7 @@ none, and turns the library's errors into one-line :class:`ImportFailure` messag
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any, Final
 
@@ -14,7 +14,7 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
 from pipeline.importers import ImportFailure
-from pipeline.importers.depth import IMAGE_ENCODINGS
+from pipeline.importers.depth import IMAGE_ENCODINGS, compressed_format
 
 IMAGE: Final[str] = "sensor_msgs/msg/Image"
 COMPRESSED: Final[str] = "sensor_msgs/msg/CompressedImage"
@@ -41,8 +41,41 @@ def stamp_ns(msg: Any, log_time: int) -> int:
     return ns if ns > 0 else int(log_time)
 
 
+def _reader_failure(paths: Sequence[Path], exc: BaseException) -> ImportFailure:
+    """A one-line refusal for an unreadable bag: what was found and what to do, the
+    library's words after a colon only where they help."""
+    name = ", ".join(str(p) for p in paths)
+    text = str(exc)
+    if "index" in text.lower() and any(p.suffix.lower() == ".bag" for p in paths):
+        return ImportFailure(f"{name}: bag index damaged or missing; repair it with "
+                             f"`rosbag reindex FILE.bag` ({_one_line(exc)})")
+    if "metadata" in text.lower() and any(p.is_dir() for p in paths):
+        return ImportFailure(f"{name}: a folder is read as a ROS 2 bag, and it has no "
+                             "metadata.yaml; give the bag's .mcap/.db3 file itself")
+    return ImportFailure(f"{name}: not a readable ROS bag; give a ROS 1 .bag or a ROS 2 bag "
+                         f"(.mcap, .db3 or its folder) ({_one_line(exc)})")
+
+
+def _groups(paths: Sequence[Path]) -> list[list[Path]]:
+    """The SOURCE files by reader: every ROS 1 ``.bag`` in one (a split recording), every
+    ROS 2 bag (folder, .mcap, .db3) in another; a folder of ROS 1 bags is refused."""
+    ros1 = [p for p in paths if p.suffix.lower() == ".bag" and not p.is_dir()]
+    ros2 = [p for p in paths if p not in ros1]
+    for p in ros2:
+        if p.is_dir() and not (p / "metadata.yaml").is_file():
+            bags = sorted(q.name for q in p.glob("*.bag"))
+            if bags:
+                raise ImportFailure(f"{p}: a folder is read as a ROS 2 bag, and this one holds "
+                                    f"ROS 1 bags ({', '.join(bags[:3])}"
+                                    f"{', ...' if len(bags) > 3 else ''}); give ROS 1 .bag "
+                                    f"files one by one ({p}/*.bag)")
+    return [g for g in (ros1, ros2) if g]
+
+
 class Bag:
-    """An open bag (one recording, possibly split over several files)."""
+    """An open recording: one bag (possibly split over several files), or several bags
+    merged by topic (ROS 1 ``.bag`` files and ROS 2 bags side by side, e.g. a second bag
+    that carries the CameraInfo); a topic in several of them yields the messages of all."""
 
     def __init__(self, paths: Sequence[Path]):
         self.paths = [Path(p) for p in paths]
@@ -50,21 +83,45 @@ class Bag:
         for p in self.paths:
             if not p.exists():
                 raise ImportFailure(f"{p}: no such file or folder")
-        try:
-            # the default typestore decodes ROS 2 .db3 bags that carry no message definitions
-            self.reader = AnyReader(self.paths, default_typestore=get_typestore(Stores.LATEST))
-            self.reader.open()
-        except Exception as exc:  # rosbags raises many types for unreadable files
-            raise ImportFailure(f"{self.name}: not a readable ROS bag ({_one_line(exc)})"
-                                ) from None
-        self.topics: dict[str, str] = {}
-        for c in self.reader.connections:
-            self.topics.setdefault(c.topic, c.msgtype)
+        self.readers: list[Any] = []
         self._read: dict[str, list[tuple[int, Any]]] = {}  # topic -> messages, see prefetch
+        self._on_close: list[Callable[[], None]] = []
+        try:
+            for group in _groups(self.paths):
+                try:
+                    # the default typestore decodes ROS 2 .db3 bags that carry no message
+                    # definitions
+                    reader = AnyReader(group, default_typestore=get_typestore(Stores.LATEST))
+                    reader.open()
+                except ImportFailure:
+                    raise
+                except Exception as exc:  # rosbags raises many types for unreadable files
+                    raise _reader_failure(group, exc) from None
+                self.readers.append(reader)
+        except ImportFailure:
+            self.close()
+            raise
+        self.topics: dict[str, str] = {}
+        for reader in self.readers:
+            for c in reader.connections:
+                known = self.topics.setdefault(c.topic, c.msgtype)
+                if known != c.msgtype:
+                    self.close()
+                    raise ImportFailure(f"{self.name}: topic {c.topic} is a {known} in one "
+                                        f"source and a {c.msgtype} in another; give the "
+                                        "sources of one recording")
+
+    def on_close(self, fn: Callable[[], None]) -> None:
+        """Run ``fn`` when the bag is closed (the decoding threads of its depth frames)."""
+        self._on_close.append(fn)
 
     def close(self) -> None:
+        while self._on_close:
+            self._on_close.pop()()
         self._read.clear()
-        self.reader.close()
+        for reader in self.readers:
+            reader.close()
+        self.readers = []
 
     def prefetch(self, topics: Sequence[str]) -> None:
         """Decode ``topics`` in one pass over the bag, for :meth:`messages` to serve: a bag
@@ -79,15 +136,19 @@ class Bag:
         self._read.update(read)
 
     def _decoded(self, topics: Sequence[str]) -> Iterator[tuple[str, int, Any]]:
-        """(topic, header stamp ns, decoded message) of ``topics`` in bag order; a message
-        that does not decode is one :class:`ImportFailure` naming its topic."""
-        conns = [c for c in self.reader.connections if c.topic in topics]
+        """(topic, header stamp ns, decoded message) of ``topics`` in bag order (source by
+        source); a message that does not decode is one :class:`ImportFailure` naming its
+        topic."""
         topic = topics[0]
         try:
-            for conn, log_time, raw in self.reader.messages(connections=conns):
-                topic = conn.topic
-                msg = self.reader.deserialize(raw, conn.msgtype)
-                yield topic, stamp_ns(msg, log_time), msg
+            for reader in self.readers:
+                conns = [c for c in reader.connections if c.topic in topics]
+                if not conns:
+                    continue
+                for conn, log_time, raw in reader.messages(connections=conns):
+                    topic = conn.topic
+                    msg = reader.deserialize(raw, conn.msgtype)
+                    yield topic, stamp_ns(msg, log_time), msg
         except Exception as exc:
             raise ImportFailure(f"{self.name}: cannot decode {topic} ({_one_line(exc)})"
                                 ) from None
@@ -116,8 +177,10 @@ class Bag:
 
     def raw_messages(self, topic: str) -> Iterator[tuple[Any, int, bytes]]:
         """(connection, bag time ns, serialised bytes) of ``topic`` (no decoding)."""
-        conns = [c for c in self.reader.connections if c.topic == topic]
-        yield from self.reader.messages(connections=conns)
+        for reader in self.readers:
+            conns = [c for c in reader.connections if c.topic == topic]
+            if conns:
+                yield from reader.messages(connections=conns)
 
     def first(self, topic: str) -> Any:
         for _, msg in self.messages(topic):
@@ -147,7 +210,7 @@ class Bag:
                 continue
             if msgtype == IMAGE and msg.encoding in IMAGE_ENCODINGS:
                 found.append(topic)
-            elif msgtype == COMPRESSED and "compressedDepth" in msg.format:
+            elif msgtype == COMPRESSED and compressed_format(msg.format) is not None:
                 found.append(topic)
         if len(found) > 1:
             raise ImportFailure(f"{self.name}: several depth streams ({', '.join(found)}); "

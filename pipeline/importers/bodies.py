@@ -1,6 +1,7 @@
 """Body sources -> :class:`BodyStream` (stamps, 25 Kinect v2 joints, SDK hand state).
 
-Files: Kinect v2 SDK body frames as JSON (kinectron's recorder), NTU RGB+D ``.skeleton``
+Files: Kinect v2 SDK body frames as JSON (kinectron's recorder), Kinect SDK 1.x skeletons
+(20 joints) as JSON, NTU RGB+D ``.skeleton``
 text, Azure Kinect / Orbbec ``k4abt`` JSON (the offline processor's output). Bag topics:
 the Azure Kinect ROS driver's ``visualization_msgs/MarkerArray`` (marker id = body * 100 +
 joint) and a ``geometry_msgs/PoseArray`` of 25 poses already in the episode's order and
@@ -20,12 +21,30 @@ import numpy as np
 from pipeline.episode import UNKNOWN
 from pipeline.errors import UserError
 from pipeline.importers import ImportFailure
-from pipeline.importers.joints import K4ABT_NAMES, N_K4ABT, k4abt_to_kinect2, untracked_to_nan
+from pipeline.importers.joints import (
+    K4ABT_NAMES,
+    KINECT1_NAMES,
+    N_K4ABT,
+    N_KINECT1,
+    k4abt_to_kinect2,
+    kinect1_to_kinect2,
+    untracked_to_nan,
+)
 from pipeline.kinect import FPS, N_JOINTS
 from study.jsonio import read_json
 
-FORMATS: Final[tuple[str, ...]] = ("kinect2-json", "ntu-skeleton", "k4abt-json")
+FORMATS: Final[tuple[str, ...]] = ("kinect2-json", "kinect1-json", "ntu-skeleton",
+                                   "k4abt-json")
 _ADD: Final[int] = 0  # visualization_msgs/Marker ADD (DELETE / DELETEALL carry no joints)
+#: visualization_msgs/Marker type codes, for naming what a MarkerArray holds
+MARKER_TYPES: Final[dict[int, str]] = {
+    0: "ARROW", 1: "CUBE", 2: "SPHERE", 3: "CYLINDER", 4: "LINE_STRIP", 5: "LINE_LIST",
+    6: "CUBE_LIST", 7: "SPHERE_LIST", 8: "POINTS", 9: "TEXT_VIEW_FACING", 10: "MESH_RESOURCE",
+    11: "TRIANGLE_LIST"}
+#: what the Azure Kinect (and Orbbec K4A) ROS driver writes for each joint: a SPHERE, in no
+#: namespace (``ns`` left empty), id = body * 100 + k4abt joint
+BODY_MARKER_TYPE: Final[int] = 2
+BODY_MARKER_NS: Final[str] = ""
 
 
 @dataclass
@@ -103,13 +122,32 @@ def read_body_file(path: str | Path, fmt: str | None = None,
         return read_ntu_skeleton(path, body_id)
     data = _load_json(path)
     if fmt is None:
-        fmt = "k4abt-json" if isinstance(data, dict) and "frames" in data else "kinect2-json"
+        fmt = _json_format(data)
     if fmt == "k4abt-json":
         return k4abt_json(data, str(path), body_id)
     if fmt == "kinect2-json":
         return kinect2_json(data, str(path), body_id)
+    if fmt == "kinect1-json":
+        return kinect1_json(data, str(path), body_id)
     raise ImportFailure(f"{path}: unknown body format {fmt!r} (expected one of "
                         f"{', '.join(FORMATS)})")
+
+
+def _json_format(data: Any) -> str:
+    """The body JSON's format by content: k4abt (``frames[].bodies[].joint_positions``),
+    Kinect SDK 1.x frames (``[{"timestamp", "skeletons": [...]}]``) or Kinect v2 bodies
+    (kinectron); a kinectron-style body list of 20 joints is Kinect v1 too."""
+    frames = data.get("frames") if isinstance(data, dict) else data
+    first = frames[0] if isinstance(frames, list) and frames else None
+    if isinstance(data, dict) and isinstance(first, dict) and "bodies" in first \
+            and "timestamp_usec" in first:
+        return "k4abt-json"
+    if isinstance(first, dict) and "skeletons" in first:
+        return "kinect1-json"
+    if isinstance(first, dict) and isinstance(first.get("joints"), list) \
+            and len(first["joints"]) == N_KINECT1:
+        return "kinect1-json"
+    return "k4abt-json" if isinstance(data, dict) and "frames" in data else "kinect2-json"
 
 
 def kinect2_json(data: Any, source: str, body_id: str | None = None) -> BodyStream:
@@ -130,8 +168,10 @@ def kinect2_json(data: Any, source: str, body_id: str | None = None) -> BodyStre
         for i, b in enumerate(bodies):
             js = b["joints"]
             if len(js) != N_JOINTS:
+                hint = (" (a Kinect v1 skeleton: give --body-format kinect1-json)"
+                        if len(js) == N_KINECT1 else "")
                 raise ImportFailure(f"{source}: body frame {i} has {len(js)} joints, expected "
-                                    f"{N_JOINTS} Kinect v2 joints")
+                                    f"{N_JOINTS} Kinect v2 joints{hint}")
             joints.append([(float(j["cameraX"]), float(j["cameraY"]), float(j["cameraZ"]))
                            for j in js])
             states.append(int(b.get("rightHandState", UNKNOWN)))
@@ -139,11 +179,86 @@ def kinect2_json(data: Any, source: str, body_id: str | None = None) -> BodyStre
                 stamps.append(int(round((float(b.get("record_startime", 0))
                                          + float(b["record_timestamp"])) * 1e6)))
     except (KeyError, TypeError, ValueError, AttributeError, OverflowError) as exc:
-        raise ImportFailure(f"{source}: not a Kinect v2 body frame list ({type(exc).__name__}: "
-                            f"{exc})") from None
+        raise ImportFailure(f"{source}: not a Kinect v2 body frame list (expected kinectron's "
+                            "list of bodies with 25 joints of cameraX/Y/Z; for another format "
+                            f"give --body-format): {type(exc).__name__}: {exc}") from None
     clock = len(stamps) == len(joints)
     return BodyStream(source, _stamps(stamps, source) if clock else _frame_clock(len(joints)),
                       untracked_to_nan(np.array(joints)), np.array(states, np.int8), clock)
+
+
+def _kinect1_joint(j: Any) -> tuple[int | None, tuple[float, float, float]]:
+    """(joint index or None for list order, position m) of one Kinect SDK 1.x joint:
+    ``{"jointType": name or index, "position": {"x", "y", "z"}, "trackingState"}`` or
+    kinectron-style ``cameraX/Y/Z``; a joint whose trackingState is 0 / NotTracked is NaN."""
+    kind = j.get("jointType", j.get("JointType"))
+    if isinstance(kind, str):
+        if kind not in KINECT1_NAMES:
+            raise ValueError(f"unknown Kinect v1 joint {kind!r}")
+        index: int | None = KINECT1_NAMES.index(kind)
+    else:
+        index = None if kind is None else int(kind)
+    pos = j.get("position", j.get("Position"))
+    if pos is not None:
+        xyz = (float(pos.get("x", pos.get("X"))), float(pos.get("y", pos.get("Y"))),
+               float(pos.get("z", pos.get("Z"))))
+    else:
+        xyz = (float(j["cameraX"]), float(j["cameraY"]), float(j["cameraZ"]))
+    state = j.get("trackingState", j.get("TrackingState", 2))
+    if state in (0, "0", "NotTracked"):
+        xyz = (np.nan, np.nan, np.nan)
+    return index, xyz
+
+
+def kinect1_json(data: Any, source: str, body_id: str | None = None) -> BodyStream:
+    """Kinect for Windows SDK 1.x skeletons (20 joints) as JSON dumps write them: a list of
+    frames ``{"timestamp": ms, "skeletons": [{"trackingId", "trackingState", "joints":
+    [20 x {"jointType", "position": {"x", "y", "z"}, "trackingState"}]}]}`` (skeleton
+    trackingState 2 = Tracked; 0 NotTracked and 1 PositionOnly carry no joints), or a
+    kinectron-style list of bodies with 20 ``joints``. Mapped onto the 25 Kinect v2 joints
+    by :data:`pipeline.importers.joints.KINECT2_FROM_KINECT1`; the joints Kinect v1 lacks
+    (Neck, hand tips, thumbs) are NaN. No hand state (the 1.x SDK has none)."""
+    if isinstance(data, dict):
+        data = data.get("frames", data.get("skeletonFrames"))
+    if not isinstance(data, list) or not data:
+        raise ImportFailure(f"{source}: expected a list of Kinect v1 skeleton frames")
+    try:
+        if isinstance(data[0], dict) and "skeletons" in data[0]:
+            frames = [(f.get("timestamp", f.get("Timestamp")),
+                       [b for b in f["skeletons"]
+                        if b.get("trackingState", b.get("TrackingState", 2))
+                        in (2, "2", "Tracked")]) for f in data]
+        else:  # kinectron-style: one body a row, its own time
+            frames = [(None if "record_timestamp" not in b else
+                       float(b.get("record_startime", 0)) + float(b["record_timestamp"]),
+                       [b] if b.get("tracked", True) else []) for b in data]
+
+        def ident(b: Any) -> str:
+            return str(b.get("trackingId", b.get("TrackingId", b.get("bodyIndex", 0))))
+
+        chosen = _pick_body((ident(b) for _, bs in frames for b in bs), body_id, source)
+        stamps, joints = [], []
+        for i, (ms, bodies) in enumerate(frames):
+            body = next((b for b in bodies if ident(b) == chosen), None)
+            if ms is not None:
+                stamps.append(int(round(float(ms) * 1e6)))
+            v1 = np.full((N_KINECT1, 3), np.nan)
+            if body is not None:
+                js = body["joints"]
+                if len(js) != N_KINECT1:
+                    raise ImportFailure(f"{source}: skeleton frame {i} has {len(js)} joints, "
+                                        f"expected {N_KINECT1} Kinect v1 joints")
+                for k, j in enumerate(js):
+                    index, xyz = _kinect1_joint(j)
+                    v1[k if index is None else index] = xyz
+            joints.append(kinect1_to_kinect2(v1))
+    except (KeyError, TypeError, ValueError, AttributeError, OverflowError, IndexError) as exc:
+        raise ImportFailure(f"{source}: not a Kinect v1 skeleton frame list (expected frames of "
+                            "skeletons with 20 joints, docs/episode-format.md): "
+                            f"{type(exc).__name__}: {exc}") from None
+    clock = len(stamps) == len(joints)
+    return BodyStream(source, _stamps(stamps, source) if clock else _frame_clock(len(joints)),
+                      untracked_to_nan(np.array(joints)), None, clock)
 
 
 def read_ntu_skeleton(path: Path, body_id: str | None = None) -> BodyStream:
@@ -183,7 +298,8 @@ def read_ntu_skeleton(path: Path, body_id: str | None = None) -> BodyStream:
                 bodies[info[0]] = (xyz, int(info[5]))
             frames.append(bodies)
     except ValueError as exc:
-        raise ImportFailure(f"{path}: not an NTU .skeleton file ({exc})") from None
+        raise ImportFailure(f"{path}: not an NTU .skeleton file (expected NTU RGB+D's text "
+                            f"layout, docs/episode-format.md): {exc}") from None
     chosen = _pick_body((k for f in frames for k in f), body_id, str(path))
     joints = np.full((len(frames), N_JOINTS, 3), np.nan)
     states = np.full(len(frames), UNKNOWN, np.int8)
@@ -217,8 +333,9 @@ def k4abt_json(data: Any, source: str, body_id: str | None = None) -> BodyStream
                                     f"{pos.shape}, expected ({N_K4ABT}, 3)")
             joints.append(k4abt_to_kinect2(pos, unit_m=0.001))
     except (KeyError, TypeError, ValueError, AttributeError, OverflowError) as exc:
-        raise ImportFailure(f"{source}: not a k4abt body tracking JSON ({type(exc).__name__}: "
-                            f"{exc})") from None
+        raise ImportFailure(f"{source}: not a k4abt body tracking JSON (expected the offline "
+                            "processor's frames[].bodies[].joint_positions): "
+                            f"{type(exc).__name__}: {exc}") from None
     return BodyStream(source, _stamps(stamps, source), untracked_to_nan(np.array(joints)))
 
 
@@ -228,11 +345,18 @@ def marker_arrays(messages: Iterable[tuple[int, Any]], source: str,
     frame, marker id = body_id * 100 + k4abt joint, position in metres in the depth camera's
     optical frame, the capture time in each marker's header."""
     frames: list[tuple[int, dict[str, np.ndarray]]] = []
+    foreign: Counter[str] = Counter()  # markers that are not the driver's joint spheres
+    n_markers = 0
     for stamp, msg in messages:
         bodies: dict[str, np.ndarray] = {}
         frame_stamp = None
         for m in msg.markers:
             if int(m.action) != _ADD:
+                continue
+            n_markers += 1
+            if int(m.type) != BODY_MARKER_TYPE or str(m.ns) != BODY_MARKER_NS:
+                kind = MARKER_TYPES.get(int(m.type), f"type {int(m.type)}")
+                foreign[f"{kind} in namespace {str(m.ns)!r}"] += 1
                 continue
             body, joint = divmod(int(m.id), 100)
             if not 0 <= joint < N_K4ABT:
@@ -244,6 +368,13 @@ def marker_arrays(messages: Iterable[tuple[int, Any]], source: str,
             frame_stamp = frame_stamp or (ns if ns > 0 else None)
         if bodies:
             frames.append((frame_stamp or stamp, bodies))
+    if foreign:
+        found = ", ".join(f"{n} {k}" for k, n in foreign.most_common(3))
+        raise ImportFailure(f"{source}: is not a body: {sum(foreign.values())} of {n_markers} "
+                            f"markers are not joint spheres (found {found}; the Azure Kinect / "
+                            "Orbbec driver writes SPHERE markers in no namespace, id = body x "
+                            "100 + joint); name the body topic with --body-topic or give a "
+                            "--body file")
     if not frames:
         raise ImportFailure(f"{source}: holds no body markers")
     chosen = _pick_body((k for _, f in frames for k in f), body_id, source)

@@ -6,6 +6,10 @@ order (``is_bigendian``), rows padded to ``step``. ``sensor_msgs/CompressedImage
 ``compressedDepth`` format of image_transport: a 12-byte ConfigHeader (int32 format,
 float32 depthParam[2]) and a PNG; the PNG holds millimetres for ``16UC1`` and quantised
 inverse depth for ``32FC1`` (``d = depthParam[0] / (v - depthParam[1])``, 0 = no reading).
+``compressedDepth`` with RVL (``16UC1; compressedDepth rvl``, ROS 2 image_transport_plugins):
+the same 12-byte header, then uint32 LE width and height, then the RVL stream
+(:func:`decode_rvl`). image_transport's plain ``compressed`` plugin with PNG for a 16-bit
+image (``16UC1; png compressed``, ``mono16; png compressed``): the PNG alone, no header.
 Readings beyond 65.535 m do not fit the episode's millimetres and count as no reading.
 
 Every decoder checks an image's size before it decodes (at most
@@ -29,10 +33,17 @@ from pipeline.kinect import Intrinsics
 
 IMAGE_ENCODINGS: Final[tuple[str, ...]] = ("16UC1", "32FC1", "mono16")
 COMPRESSED_FORMATS: Final[tuple[str, ...]] = ("16UC1; compressedDepth [png]",
-                                              "32FC1; compressedDepth [png]")
+                                              "32FC1; compressedDepth [png]",
+                                              "16UC1; compressedDepth rvl",
+                                              "32FC1; compressedDepth rvl",
+                                              "16UC1; png compressed", "mono16; png compressed")
 SUPPORTED: Final[str] = ("sensor_msgs/Image 16UC1 (mm), 32FC1 (m), mono16 (depth units); "
                          "sensor_msgs/CompressedImage '16UC1; compressedDepth png' or "
-                         "'32FC1; compressedDepth png'")
+                         "'32FC1; compressedDepth png', '16UC1; compressedDepth rvl' or "
+                         "'32FC1; compressedDepth rvl', '16UC1; png compressed' or "
+                         "'mono16; png compressed'")
+_RVL_SIZE = struct.Struct("<II")  # width, height before the RVL stream (compressedDepth rvl)
+_NIBBLE_SHIFTS = np.arange(28, -1, -4, dtype=np.uint32)  # first nibble in a word's top bits
 _CONFIG_HEADER = struct.Struct("<iff")  # compressed_depth_image_transport::ConfigHeader
 _PNG_SIGNATURE: Final[bytes] = b"\x89PNG\r\n\x1a\n"
 _PNG_IHDR = struct.Struct(">I4sIIBBBBB")  # length, b"IHDR", width, height, depth, colour, ...
@@ -89,20 +100,43 @@ def image_to_mm(msg: Any, where: str, depth_unit_m: float = 0.001) -> np.ndarray
     return metres_to_mm(arr * depth_unit_m)
 
 
-def compressed_to_mm(msg: Any, where: str) -> np.ndarray:
-    """A ``sensor_msgs/CompressedImage`` in compressedDepth format -> (H, W) uint16 mm."""
+def compressed_format(fmt: str) -> tuple[str, str, str] | None:
+    """(base encoding, transport, codec) of a CompressedImage ``format`` that holds depth:
+    ("16UC1" | "32FC1", "compressedDepth", "png" | "rvl") or ("16UC1" | "mono16",
+    "compressed", "png"); None for anything else (colour JPEG/PNG included)."""
+    base, _, rest = str(fmt).partition(";")
+    base, words = base.strip(), rest.split()
+    if words[:1] == ["compressedDepth"] and base in ("16UC1", "32FC1"):
+        codec = words[1] if len(words) > 1 else "png"  # older drivers write no codec: PNG
+        return (base, "compressedDepth", codec) if codec in ("png", "rvl") else None
+    if words[:2] == ["png", "compressed"] and base in ("16UC1", "mono16"):
+        return base, "compressed", "png"
+    return None
+
+
+def compressed_to_mm(msg: Any, where: str, depth_unit_m: float = 0.001) -> np.ndarray:
+    """A ``sensor_msgs/CompressedImage`` holding depth (:func:`compressed_format`) -> (H, W)
+    uint16 mm. depth_unit_m: metres per unit of a ``mono16`` PNG (as for raw mono16)."""
     fmt = str(msg.format)
-    base = fmt.split(";")[0].strip()
-    codec = fmt.split("compressedDepth")[-1].strip() if "compressedDepth" in fmt else None
-    if codec is None or base not in ("16UC1", "32FC1") or codec not in ("", "png"):
+    parsed = compressed_format(fmt)
+    if parsed is None:
         raise ImportFailure(f"{where}: compressed depth format {fmt!r} is not supported "
                             f"(supported: {SUPPORTED})")
+    base, transport, codec = parsed
     data = as_bytes(msg.data, where)
+    if transport == "compressed":  # image_transport's plain plugin: the PNG, no header
+        png = decode_png16(data, f"{where}: png compressed payload")
+        if base == "16UC1" or abs(depth_unit_m - 0.001) < 1e-9:
+            return png
+        return metres_to_mm(png * depth_unit_m)
     if data.size <= _CONFIG_HEADER.size:
         raise ImportFailure(f"{where}: compressedDepth message of {data.size} bytes is too short "
-                            "for its 12-byte header and PNG")
+                            f"for its 12-byte header and {codec.upper()} data")
     _, quant_a, quant_b = _CONFIG_HEADER.unpack(data[:_CONFIG_HEADER.size].tobytes())
-    png = decode_png16(data[_CONFIG_HEADER.size:], f"{where}: compressedDepth payload")
+    if codec == "rvl":
+        png = decode_rvl(data[_CONFIG_HEADER.size:], f"{where}: compressedDepth rvl payload")
+    else:
+        png = decode_png16(data[_CONFIG_HEADER.size:], f"{where}: compressedDepth payload")
     if base == "16UC1":
         return png
     inv = png.astype(np.float64)
@@ -165,6 +199,80 @@ def decode_png16(data: np.ndarray | bytes, where: str) -> np.ndarray:
         raise ImportFailure(f"{where}: PNG does not decode to the 16-bit one-channel {w}x{h} "
                             f"image its header says (got {got})")
     return img
+
+
+def decode_rvl(data: np.ndarray | bytes, where: str) -> np.ndarray:
+    """The RVL payload of ``compressedDepth rvl`` -> (H, W) uint16 (Wilson 2017, "Fast
+    Lossless Depth Image Compression"; ROS 2 image_transport_plugins' ``rvl_codec``).
+
+    Layout: uint32 LE width, uint32 LE height, then 32-bit LE words each holding 8 nibbles,
+    the first in the word's top 4 bits. A value is a variable-length code of nibbles, 3
+    payload bits each (least significant first) and bit 3 set when another nibble follows.
+    The values alternate: a run of zero pixels (its length), a run of non-zero pixels (its
+    length), then one value per non-zero pixel, the zig-zag coded difference to the previous
+    non-zero pixel (``(delta << 1) ^ (delta >> 31)``; the first is against 0), until
+    width x height pixels are decoded; nibbles after that pad the last word. The size is
+    checked against :data:`MAX_SIDE` before anything is decoded, and a stream that ends
+    early or runs past the image is refused.
+    """
+    data = as_bytes(data, where)
+    if data.size < _RVL_SIZE.size:
+        raise ImportFailure(f"{where}: RVL data of {data.size} bytes is too short for its "
+                            "width and height")
+    w, h = _RVL_SIZE.unpack(data[:_RVL_SIZE.size].tobytes())
+    if not (0 < w <= MAX_SIDE and 0 < h <= MAX_SIDE):
+        raise ImportFailure(f"{where}: RVL header says {w}x{h}, expected 1-{MAX_SIDE} pixels a "
+                            "side")
+    body = data[_RVL_SIZE.size:]
+    n_pixels = w * h
+    if body.size % 4 or body.size == 0 or body.size > 4 * (3 * n_pixels + 2):
+        raise ImportFailure(f"{where}: RVL stream of {body.size} bytes is not whole 32-bit words "
+                            f"of a {w}x{h} image (damaged)")
+    words = body.view("<u4")
+    nibbles = ((words[:, None] >> _NIBBLE_SHIFTS[None, :]) & 0xF).ravel().astype(np.int64)
+    ends = np.flatnonzero(nibbles < 8)  # the last nibble of each value
+    if ends.size == 0:
+        raise ImportFailure(f"{where}: RVL stream holds no complete value (damaged)")
+    starts = np.r_[0, ends[:-1] + 1]
+    lengths = ends - starts + 1
+    if lengths.max() > 9:  # 9 nibbles carry 27 bits: a run of 8192^2 pixels at most
+        raise ImportFailure(f"{where}: RVL stream has a value of {lengths.max()} nibbles "
+                            "(damaged)")
+    used = int(ends[-1]) + 1
+    pos = np.arange(used) - np.repeat(starts, lengths)
+    values = np.zeros(ends.size, np.int64)
+    np.add.at(values, np.repeat(np.arange(ends.size), lengths),
+              (nibbles[:used] & 7) << (3 * pos))
+    # walk the runs (one step a run, not a pixel): where each non-zero pixel and its value is
+    out_pos, val_idx = [], []
+    i, pixel, n_values = 0, 0, int(values.size)
+    vals = values.tolist()
+    while pixel < n_pixels:
+        if i + 1 >= n_values:
+            raise ImportFailure(f"{where}: RVL stream ends after {pixel} of {n_pixels} pixels "
+                                "(truncated)")
+        zeros, nonzeros = vals[i], vals[i + 1]
+        pixel += zeros
+        if pixel + nonzeros > n_pixels or i + 2 + nonzeros > n_values:
+            raise ImportFailure(f"{where}: RVL runs do not fit the {w}x{h} image (damaged or "
+                                "truncated)")
+        if nonzeros:
+            out_pos.append((pixel, nonzeros))
+            val_idx.append((i + 2, nonzeros))
+        pixel += nonzeros
+        i += 2 + nonzeros
+    out = np.zeros(n_pixels, np.uint16)
+    if out_pos:
+        starts_px = np.array([p for p, _ in out_pos], np.int64)
+        counts = np.array([c for _, c in out_pos], np.int64)
+        first_val = np.array([v for v, _ in val_idx], np.int64)
+        offsets = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
+        zigzag = values[np.repeat(first_val, counts) + offsets]
+        delta = (zigzag >> 1) ^ -(zigzag & 1)
+        # each pixel is the previous non-zero pixel plus its delta, modulo 2^16 (uint16)
+        out[np.repeat(starts_px, counts) + offsets] = (np.cumsum(delta) & 0xFFFF
+                                                       ).astype(np.uint16)
+    return out.reshape(h, w)
 
 
 def encode_compressed_depth(depth: np.ndarray, base: str = "16UC1", depth_max_m: float = 10.0,

@@ -44,16 +44,32 @@ class LazyDepth:
     def __len__(self) -> int:
         return len(self.items)
 
+    def _ensure_pool(self) -> ThreadPoolExecutor:
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(max_workers=self.workers,
+                                            thread_name_prefix="depth")
+        return self._pool
+
+    def sample(self, indices: Sequence[int]) -> list[np.ndarray]:
+        """Frames ``indices`` decoded now (in the worker threads) and kept for the writer,
+        so that a check before writing decodes nothing twice."""
+        pool = self._ensure_pool()
+        for k in indices:
+            if k not in self._done and k not in self._futures:
+                self._futures[k] = pool.submit(self.decode, self.items[k])
+        for k in indices:
+            if k not in self._done:
+                self._done[k] = self._futures.pop(k).result()
+        return [self._done[k] for k in indices]
+
     def __getitem__(self, t: int) -> np.ndarray:
         if t in self._done:
             frame = self._done.pop(t)
         else:
-            if self._pool is None:
-                self._pool = ThreadPoolExecutor(max_workers=self.workers,
-                                                thread_name_prefix="depth")
+            pool = self._ensure_pool()
             for k in range(t, min(t + self.ahead + 1, len(self.items))):
-                if k not in self._futures:
-                    self._futures[k] = self._pool.submit(self.decode, self.items[k])
+                if k not in self._futures and k not in self._done:
+                    self._futures[k] = pool.submit(self.decode, self.items[k])
             frame = self._futures.pop(t).result()
         if frame.shape != self.shape[1:]:
             raise ImportFailure(f"{self.where}: depth frame {t} is {frame.shape[1]}x"

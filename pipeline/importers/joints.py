@@ -65,3 +65,45 @@ def untracked_to_nan(joints: np.ndarray) -> np.ndarray:
     bad = ~np.isfinite(joints).all(-1) | (joints[..., 2] <= 0)
     joints[bad] = np.nan
     return joints
+
+
+#: Kinect for Windows SDK 1.x skeleton (NUI_SKELETON_POSITION_INDEX / JointType order, 20
+#: joints), the same camera space as Kinect v2 (x to the sensor's left, y up, z forward, m).
+KINECT1_NAMES: Final[tuple[str, ...]] = (
+    "HipCenter", "Spine", "ShoulderCenter", "Head", "ShoulderLeft", "ElbowLeft", "WristLeft",
+    "HandLeft", "ShoulderRight", "ElbowRight", "WristRight", "HandRight", "HipLeft",
+    "KneeLeft", "AnkleLeft", "FootLeft", "HipRight", "KneeRight", "AnkleRight", "FootRight",
+)
+N_KINECT1: Final[int] = len(KINECT1_NAMES)
+
+#: Kinect v2 joint -> Kinect v1 joint, or None where v1 has none (marked missing, never
+#: invented). HipCenter is v2's SpineBase and Spine its SpineMid; ShoulderCenter, between
+#: the shoulders, is v2's SpineShoulder (v2 added a Neck above it); the limbs and the head
+#: keep their names. Kinect v1 has no Neck, hand tips or thumbs.
+KINECT1_FOR_KINECT2: Final[dict[str, str | None]] = {
+    "SpineBase": "HipCenter", "SpineMid": "Spine", "Neck": None, "Head": "Head",
+    "ShoulderLeft": "ShoulderLeft", "ElbowLeft": "ElbowLeft", "WristLeft": "WristLeft",
+    "HandLeft": "HandLeft", "ShoulderRight": "ShoulderRight", "ElbowRight": "ElbowRight",
+    "WristRight": "WristRight", "HandRight": "HandRight", "HipLeft": "HipLeft",
+    "KneeLeft": "KneeLeft", "AnkleLeft": "AnkleLeft", "FootLeft": "FootLeft",
+    "HipRight": "HipRight", "KneeRight": "KneeRight", "AnkleRight": "AnkleRight",
+    "FootRight": "FootRight", "SpineShoulder": "ShoulderCenter", "HandTipLeft": None,
+    "ThumbLeft": None, "HandTipRight": None, "ThumbRight": None,
+}
+#: index array: kinect2 joint j takes kinect1 joint KINECT1_INDEX[j] (-1: missing)
+KINECT1_INDEX: Final[np.ndarray] = np.array(
+    [-1 if KINECT1_FOR_KINECT2[n] is None else KINECT1_NAMES.index(KINECT1_FOR_KINECT2[n])
+     for n in JOINT_NAMES], dtype=np.int64)
+
+assert set(KINECT1_FOR_KINECT2) == set(JOINT)
+
+
+def kinect1_to_kinect2(points: np.ndarray) -> np.ndarray:
+    """(..., 20, 3) Kinect v1 skeleton -> (..., 25, 3) Kinect v2 joints (NaN where v1 has
+    no joint); the camera space is the same."""
+    points = np.asarray(points, dtype=np.float64)
+    if points.shape[-2:] != (N_KINECT1, 3):
+        raise ValueError(f"expected (..., {N_KINECT1}, 3) Kinect v1 joints, got {points.shape}")
+    out = points[..., np.maximum(KINECT1_INDEX, 0), :].copy()
+    out[..., KINECT1_INDEX < 0, :] = np.nan
+    return out

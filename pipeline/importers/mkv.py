@@ -47,6 +47,7 @@ class MkvDepth:
     depth_mm: list[np.ndarray]
     intrinsics: Intrinsics
     mode: str
+    calibration: str = "calibration.json attached to the .mkv"  # where the intrinsics came from
 
 
 def depth_intrinsics(calibration: dict[str, Any], mode: str, where: str) -> Intrinsics:
@@ -74,12 +75,19 @@ def read_mkv_depth(path: str | Path, calibration: str | Path | None = None) -> M
     try:
         container = av.open(str(path))
     except (av.FFmpegError, OSError, UnicodeDecodeError) as exc:
-        raise ImportFailure(f"{path}: not a readable Matroska file ({exc})") from None
+        if _header_only(path):
+            raise ImportFailure(f"{path}: the .mkv has a header but no frames (no Matroska "
+                                "Cluster: the recording stopped before its first capture, or "
+                                "the file was cut); record again or give the complete file"
+                                ) from None
+        raise ImportFailure(f"{path}: not a readable Matroska file; give the .mkv k4arecorder "
+                            f"wrote ({type(exc).__name__}: {exc})") from None
     try:
         with container:
             return _read_depth(container, path, calibration)
     except (av.FFmpegError, UnicodeDecodeError) as exc:  # FFmpeg's errors on a damaged file
-        raise ImportFailure(f"{path}: damaged Matroska file ({exc})") from None
+        raise ImportFailure(f"{path}: damaged Matroska file; give the complete .mkv "
+                            f"({type(exc).__name__}: {exc})") from None
 
 
 def _read_depth(container: Any, path: Path, calibration: str | Path | None) -> MkvDepth:
@@ -98,7 +106,7 @@ def _read_depth(container: Any, path: Path, calibration: str | Path | None) -> M
         raise ImportFailure(f"{path}: depth track is {w}x{h}, expected 1-{MAX_SIDE} pixels a "
                             "side")
     mode = depth.metadata.get("K4A_DEPTH_MODE", "NFOV_UNBINNED")
-    calib = _calibration(container, path, calibration)
+    calib, calib_source = _calibration(container, path, calibration)
     intr = depth_intrinsics(calib, mode, str(path))
     if (w, h) != (intr.width, intr.height):
         raise ImportFailure(f"{path}: depth track is {w}x{h}, mode {mode} is "
@@ -131,13 +139,38 @@ def _read_depth(container: Any, path: Path, calibration: str | Path | None) -> M
         stamps.append(ns)
         frames.append(np.frombuffer(bytes(pkt), dtype=">u2").reshape(h, w).astype("<u2"))
     if not frames:
-        raise ImportFailure(f"{path}: the DEPTH track holds no frames")
-    return MkvDepth(np.array(stamps, np.int64), frames, intr, mode)
+        raise ImportFailure(f"{path}: the .mkv has a header but no frames (its DEPTH track "
+                            "holds none); record again or give the complete file")
+    return MkvDepth(np.array(stamps, np.int64), frames, intr, mode, calib_source)
 
 
-def _calibration(container: Any, path: Path, given: str | Path | None) -> dict[str, Any]:
+#: EBML ids: the file's header, and a Cluster (the element that holds the frames)
+_EBML_MAGIC: Final[bytes] = b"\x1a\x45\xdf\xa3"
+_CLUSTER_ID: Final[bytes] = b"\x1f\x43\xb6\x75"
+
+
+def _header_only(path: Path) -> bool:
+    """A Matroska file with its EBML header but no Cluster: a recording without frames."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(4)
+            if head != _EBML_MAGIC:
+                return False
+            tail = head
+            while chunk := fh.read(1 << 20):
+                if _CLUSTER_ID in tail[-3:] + chunk:
+                    return False
+                tail = chunk
+    except OSError:
+        return False
+    return True
+
+
+def _calibration(container: Any, path: Path, given: str | Path | None
+                 ) -> tuple[dict[str, Any], str]:
+    """The calibration JSON and where it came from (for the summary and the metadata)."""
     if given is not None:
-        return read_json_object(given)
+        return read_json_object(given), f"--calibration {Path(given).name}"
     att = next((s for s in container.streams if s.type == "attachment"
                 and s.name == "calibration.json"), None)
     if att is not None:
@@ -145,8 +178,9 @@ def _calibration(container: Any, path: Path, given: str | Path | None) -> dict[s
         data = parse_json(bytes(att.data).decode("utf-8", "replace").rstrip("\x00"), where)
         if not isinstance(data, dict):
             raise ImportFailure(f"{where}: expected a JSON object at the top level")
-        return data
+        return data, "calibration.json attached to the .mkv"
     if (path.parent / "calibration.json").is_file():
-        return read_json_object(path.parent / "calibration.json")
+        return (read_json_object(path.parent / "calibration.json"),
+                "calibration.json beside the .mkv")
     raise ImportFailure(f"{path}: no calibration.json attached or beside it; give one with "
                         "--calibration")
