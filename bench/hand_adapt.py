@@ -58,7 +58,7 @@ def _render(args: tuple) -> tuple[Any, Any]:
     """(prompt crops, valid, prompt), bank of one participant (a worker's job)."""
     from pipeline.mapping.calibsynth import hand_prompt_crops
     from pipeline.mapping.config import load_config
-    from pipeline.simulate.gripper import render_bank
+    from pipeline.synth.handbank import render_bank
 
     sp, profile, frames, seed, crop = args
     return hand_prompt_crops(sp, load_config(profile), crop), render_bank(sp, frames, seed, crop)

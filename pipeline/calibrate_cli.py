@@ -2,7 +2,8 @@
 
 The ``calibrate`` command: :mod:`pipeline.mapping.calibrate` does the work; this command
 layer adds ``--rrd-dir`` (a rerun log per map, :func:`pipeline.viz.calibration.
-log_calibration`), so the mapping layer itself never imports the viz package.
+log_calibration`) and the user's hand calibration (:mod:`pipeline.classify.adapt`), so the
+mapping layer itself never imports the viz package nor the classifier.
 """
 
 from __future__ import annotations
@@ -21,13 +22,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    # the classifier package loads torch: imported when the command runs, not for --help
+    from pipeline.classify.adapt import hand_calibration_step, is_hand_prompts
+
     inputs = [*args.sessions, *(args.classifier or []),
               *(p for p in (args.keyposes, args.robot_keyposes) if p is not None)]
     for flag, folder in (("--maps", args.maps), ("--reports", args.reports),
                          ("--rrd-dir", args.rrd_dir)):
         if folder is not None:
             outputs.claim_dir(folder, "pipeline calibrate", inputs=inputs, flag=flag)
-    maps, code, error = calibrate.write_calibration(args)
+    maps, code, error = calibrate.write_calibration(args, is_hand_prompts,
+                                                    hand_calibration_step)
     if args.rrd_dir is not None:
         from pipeline.viz.calibration import log_calibration
 

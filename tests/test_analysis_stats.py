@@ -234,8 +234,8 @@ def test_stats_cli_writes_every_file_and_refuses_an_empty_dataset(tmp_path):
     assert r.returncode == 0, r.stderr
     assert "p = 0.89955" in r.stdout
     assert sorted(p.name for p in out.iterdir()) == sorted(
-        [".pipeline-output", "participants.json", "summary.json", "paired.json", "likert.json", "paper.json",
-         "paper_vs_run.json", "config.json", "models.json", "outcomes.csv",
+        [".pipeline-output", "participants.json", "summary.json", "paired.json", "likert.json",
+         "paper.json", "paper_vs_run.json", "config.json", "models.json", "outcomes.csv",
          "likert_answers.csv"])
     r = subprocess.run([sys.executable, "-m", "analysis", "stats", "--real",
                         str(tmp_path / "none"), "--simulated", str(tmp_path / "none"),

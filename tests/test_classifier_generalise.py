@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from pipeline.classify.generalise import gripper_command, gripper_metrics, reliability
-from pipeline.simulate.gripper import CLOSED, CLOSING, OPEN, OPENING
+from pipeline.synth.handbank import CLOSED, CLOSING, OPEN, OPENING
 from pipeline.teleop.filters import GripperConfig
 
 

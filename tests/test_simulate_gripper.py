@@ -6,15 +6,8 @@ import numpy as np
 import pytest
 
 from pipeline.errors import UserError
-from pipeline.simulate.gripper import (
-    CLOSED,
-    CLOSING,
-    OPEN,
-    OPENING,
-    HandBank,
-    IdealHandState,
-    ReplayHandState,
-)
+from pipeline.simulate.gripper import HandBank, IdealHandState, ReplayHandState
+from pipeline.synth.handbank import CLOSED, CLOSING, OPEN, OPENING
 
 
 def _bank() -> HandBank:

@@ -43,7 +43,9 @@ from typing import Any, Final
 
 import numpy as np
 
+from pipeline.classify.streaming import classify_bank
 from pipeline.errors import UserError
+from pipeline.synth.handbank import BankCrops
 from study.jsonio import read_json
 
 FORMAT: Final[str] = "tps-lrcn-teleop/hand-calibration"
@@ -193,8 +195,6 @@ def calibrate_prompts(participant: str, crops_at: Callable[[float], tuple[
     with ``K scale`` (the recording re-cropped, or the simulated prompts re-rendered).
     reference: :func:`fill_reference` of the model's training crops (None: scale 1).
     """
-    from pipeline.simulate.gripper import BankCrops, classify_bank
-
     crops, valid, prompt = crops_at(1.0)
     fill = closed_fill(crops, valid, prompt, fps)
     s = crop_scale(fill, reference)

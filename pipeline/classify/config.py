@@ -12,13 +12,12 @@ never holds a configuration that could not be built.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import Annotated, Literal
+from dataclasses import dataclass, fields
+from typing import Annotated, Any, Literal
 
 from annotated_types import Interval, Len
 
 from pipeline.classify.augment import AugmentConfig
-from pipeline.classify.generalise import GeneralisationConfig
 from pipeline.classify.models import (
     CNNConfig,
     Dense,
@@ -31,7 +30,7 @@ from pipeline.classify.models import (
 )
 from pipeline.classify.train import TrainConfig
 from pipeline.errors import UserError
-from pipeline.profiles import Label, Seed, partial
+from pipeline.profiles import Jobs, Label, Seed, partial
 
 #: most configurations in one family's grid (the paper's CNN grid has 1,440)
 MAX_GRID_CONFIGS = 20_000
@@ -50,6 +49,34 @@ def _check_grid(family: str, *axes: tuple) -> None:
     if n > MAX_GRID_CONFIGS:
         raise UserError(f"classifier.{family}: the grid has {n:,} configurations; expected "
                         f"at most {MAX_GRID_CONFIGS:,}")
+
+
+Count = Annotated[int, Interval(ge=1, le=1000)]  # people
+Frames = Annotated[int, Interval(ge=1, le=20_000)]  # frames rendered per person
+
+
+@dataclass(frozen=True)
+class GeneralisationConfig:
+    """Sizes of the protocol (profile ``classifier.generalisation``)."""
+
+    # ranges: checked when read from a profile (pipeline.profiles)
+    people: Count = 12  # unseen people (the first of the simulated cohort)
+    frames: Frames = 600  # frames of grab cycles per person (the cohort bank's)
+    sensor_people: Count = 4  # people rendered through each other sensor profile
+    sensor_frames: Frames = 300
+    train_sensor: Label = "kinect_v2"  # the sensor profile of the training dataset
+    sensors: Annotated[tuple[Label, ...], Len(0, 16)] = ("kinect_v1", "xtion", "stereo")
+    #                  cross-sensor test profiles
+    bins: Annotated[int, Interval(ge=1, le=1000)] = 10  # reliability-diagram bins
+    jobs: Jobs = 2
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> GeneralisationConfig:
+        known = {f.name for f in fields(cls)}
+        unknown = set(d) - known
+        if unknown:
+            raise UserError(f"classifier.generalisation: unknown keys {sorted(unknown)}")
+        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
 
 
 @dataclass(frozen=True)

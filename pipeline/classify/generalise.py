@@ -5,7 +5,7 @@ Beyond the paper's two folds (profile section ``classifier.generalisation``):
 - **unseen people in teleoperation poses**: the simulated cohort's participants
   (``pipeline.simulate.participant.sample_participants`` with the ``simulate`` seed, whose
   bodies never appear in the hand dataset), each recording grab cycles in the task region
-  exactly as the simulation's hand bank does (:func:`pipeline.simulate.gripper.render_bank`);
+  exactly as the simulation's hand bank does (:func:`pipeline.synth.handbank.render_bank`);
   per person: per-frame accuracy, gripper flips per second while the hand is held still
   (after the teleop gripper's hysteresis and debounce), the gripper's reaction (frames from
   the true closure crossing 0.5 to the command);
@@ -26,16 +26,17 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict
 from pathlib import Path
-from typing import Annotated, Any, Final
+from typing import Any, Final
 
 import numpy as np
 import pandas as pd
-from annotated_types import Interval, Len
 
-from pipeline.errors import UserError
-from pipeline.profiles import Jobs, Label
+from pipeline.classify.config import GeneralisationConfig
+from pipeline.classify.streaming import classify_bank
+from pipeline.synth.handbank import CLOSED, CLOSING, OPEN, OPENING, render_bank
+from pipeline.synth.render import SENSORS
 
 FPS: Final[float] = 30.0
 CSV_COLUMNS: Final[tuple[str, ...]] = (
@@ -47,34 +48,6 @@ CSV_COLUMNS: Final[tuple[str, ...]] = (
 #: the held-out draw of the benchmarks (bench/perception.py, bench/hand_adapt.py): people of
 #: the draw seed simulate seed + this, who took no part in choosing the deployed recipes
 HELD_OUT_OFFSET: Final[int] = 1000
-
-
-Count = Annotated[int, Interval(ge=1, le=1000)]  # people
-Frames = Annotated[int, Interval(ge=1, le=20_000)]  # frames rendered per person
-
-
-@dataclass(frozen=True)
-class GeneralisationConfig:
-    """Sizes of the protocol (profile ``classifier.generalisation``)."""
-
-    # ranges: checked when read from a profile (pipeline.profiles)
-    people: Count = 12  # unseen people (the first of the simulated cohort)
-    frames: Frames = 600  # frames of grab cycles per person (the cohort bank's)
-    sensor_people: Count = 4  # people rendered through each other sensor profile
-    sensor_frames: Frames = 300
-    train_sensor: Label = "kinect_v2"  # the sensor profile of the training dataset
-    sensors: Annotated[tuple[Label, ...], Len(0, 16)] = ("kinect_v1", "xtion", "stereo")
-    #                  cross-sensor test profiles
-    bins: Annotated[int, Interval(ge=1, le=1000)] = 10  # reliability-diagram bins
-    jobs: Jobs = 2
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> GeneralisationConfig:
-        known = {f.name for f in fields(cls)}
-        unknown = set(d) - known
-        if unknown:
-            raise UserError(f"classifier.generalisation: unknown keys {sorted(unknown)}")
-        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
 
 
 # ----------------------------------------------------------------------------- metrics
@@ -113,8 +86,6 @@ def gripper_metrics(closure: np.ndarray, phase: np.ndarray, cmd: np.ndarray) -> 
     the true closure crossing 0.5 in a CLOSING/OPENING run to the first frame whose command
     shows the new state (none within the next hold: counted as that hold's length).
     """
-    from pipeline.simulate.gripper import CLOSED, CLOSING, OPEN, OPENING
-
     flips, hold_frames, reactions = 0, 0, []
     runs = _runs(phase)
     for k, (ph, a, b) in enumerate(runs):
@@ -177,9 +148,6 @@ def score_banks(banks: list[Any], probs: list[np.ndarray], pids: list[str], grip
 # ----------------------------------------------------------------------------- rendering
 
 def _render(args: tuple) -> Any:
-    from pipeline.simulate.gripper import render_bank
-    from pipeline.synth.render import SENSORS
-
     sp, frames, seed, crop, sensor = args
     return render_bank(sp, frames, seed, crop, SENSORS[sensor])
 
@@ -253,8 +221,6 @@ def protocol_settings(profile: str) -> tuple[GeneralisationConfig, Any, int]:
 def evaluate_model(model: Any, sets: dict[str, Any], cfg: GeneralisationConfig,
                    gripper: Any, threshold: float = 0.5) -> dict[str, Any]:
     """Every figure of the protocol for one classifier (a CNN or LRCN)."""
-    from pipeline.simulate.gripper import classify_bank
-
     pids, banks = sets[cfg.train_sensor]
     unseen = score_banks(banks, [classify_bank(b, model) for b in banks], pids, gripper,
                          threshold)

@@ -18,11 +18,16 @@ clamped windows ``max(t - n + 1, 0) .. t``.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 import torch
 
 from pipeline.classify.models import CNN, LRCN
 from pipeline.classify.train import WindowSet, predict_proba
+
+if TYPE_CHECKING:
+    from pipeline.synth.handbank import BankCrops
 
 
 class StreamingClassifier:
@@ -106,3 +111,17 @@ def predict_episode(model: CNN | LRCN, crops: np.ndarray) -> np.ndarray:
     crops = np.ascontiguousarray(crops, dtype=np.uint8)
     rows = episode_rows(len(crops), model.config.n)
     return predict_proba(model, WindowSet(crops, rows, np.zeros(len(crops), np.int64)))
+
+
+def classify_bank(bank: BankCrops, model: object) -> np.ndarray:
+    """P(closed) (T,) of ``model`` on a rendered bank, NaN where the crop was lost.
+
+    Streams as the teleop loop does: the window restarts after every lost crop (each run of
+    valid crops is one ``predict_episode``, which equals ``StreamingClassifier.push`` after
+    a reset).
+    """
+    p = np.full(len(bank.valid), np.nan)
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], bank.valid.astype(np.int8), [0]])))
+    for a, b in zip(edges[::2], edges[1::2], strict=True):
+        p[a:b] = predict_episode(model, bank.crops[a:b])  # type: ignore[arg-type]
+    return p

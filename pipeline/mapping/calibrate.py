@@ -2,7 +2,9 @@
 
 No rerun logging here (the mapping layer does not import the viz package): the
 ``calibrate`` command's ``--rrd-dir`` is added by :mod:`pipeline.calibrate_cli`, and
-``python -m pipeline viz calibration`` logs any map file.
+``python -m pipeline viz calibration`` logs any map file. Nor the user's hand calibration
+(the mapping layer does not import the classifier): the command passes its two parts in
+(:func:`write_calibration`).
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ import argparse
 import csv
 import re
 from collections import defaultdict
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -153,17 +156,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="exit 0 even when a participant has no accepted calibration")
 
 
-def run(args: argparse.Namespace) -> int:
-    maps, code, error = write_calibration(args)
-    if error is not None:
-        raise error
-    return code
+#: ``calibrate``'s hand part (hand-prompt files, maps folder, participants with a map,
+#: ``--classifier`` models, profile): writes ``<pid>.hand.json`` beside each map
+HandStep = Callable[[list[Path], Path, list[str], list[Path] | None, str], None]
 
 
-def write_calibration(args: argparse.Namespace
-                      ) -> tuple[dict[str, PoseMap], int, UserError | None]:
+def write_calibration(args: argparse.Namespace, is_hand_prompts: Callable[[Path], bool],
+                      hand_step: HandStep) -> tuple[dict[str, PoseMap], int, UserError | None]:
     """The calibrate command's work: maps, QA reports and the index written.
 
+    is_hand_prompts: whether a session file is a hand-prompt recording (left out of the pose
+    maps and given to ``hand_step`` once the maps are written; both from
+    :mod:`pipeline.classify.adapt`, composed by :mod:`pipeline.calibrate_cli`).
     Returns (the maps written, the exit code, the error to raise once the caller is done
     with the maps: a participant whose last attempt cannot be fitted, else None).
     """
@@ -194,8 +198,6 @@ def write_calibration(args: argparse.Namespace
     else:
         if not args.sessions:
             raise UserError("no calibration sessions given (or use --keyposes CSV)")
-        from pipeline.classify.adapt import is_hand_prompts
-
         by_pid: dict[str, list[CalibrationSession]] = defaultdict(list)
         paths = _session_paths(args.sessions)
         hand_paths = [p for p in paths if is_hand_prompts(p)]  # open/closed hand prompts
@@ -215,10 +217,7 @@ def write_calibration(args: argparse.Namespace
         save_map(args.maps / f"{pid}.json", pm)
     _update_index(args.maps, maps)
     if args.keyposes is None:
-        from pipeline.classify.adapt import hand_calibration_step
-
-        hand_calibration_step(hand_paths, args.maps, sorted(maps), args.classifier,
-                              args.profile)
+        hand_step(hand_paths, args.maps, sorted(maps), args.classifier, args.profile)
     unfit = sorted(set(records) - set(maps))
     rejected = sorted(pid for pid, pm in maps.items() if not pm.qa_accepted)
     n_att = sum(len(r) for r in records.values())

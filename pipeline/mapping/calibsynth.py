@@ -41,6 +41,7 @@ from pipeline.mapping.config import CalibSynthConfig, MappingConfig, load_config
 from pipeline.mapping.session import N_KEYPOSES, STRETCH_PROMPT
 from pipeline.profiles import profile_section
 from pipeline.robot.keyposes import default_robot_keyposes, read_keypose_csv
+from pipeline.synth.handbank import render_window, room_planes
 from study import outputs
 
 GENERATOR: Final[str] = "pipeline.mapping.calibsynth/1"
@@ -281,7 +282,6 @@ def hand_prompt_windows(participant: Any, cfg: MappingConfig) -> tuple[list[Any]
     prompt (T,). The windows can be cut with any crop (:func:`crop_windows`), as a recording
     can be re-cropped."""
     from pipeline.kinect import FPS
-    from pipeline.simulate.gripper import render_window, room_planes
     from pipeline.synth.render import SensorModel
 
     person = participant.person

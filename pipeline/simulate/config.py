@@ -11,11 +11,41 @@ from annotated_types import Interval, Len
 
 from pipeline.errors import UserError
 from pipeline.profiles import Jobs, Seed, build_config, profile_section
-from pipeline.simulate.fit import FitConfig
 from pipeline.simulate.likert import LikertConfig
 from pipeline.simulate.trial import TrialConfig
 from pipeline.simulate.world import PhysicsConfig
 from study.jsonio import read_json_object
+
+# the values of one axis of the fit's grid (multipliers, log-SDs), a profile setting
+GridAxis = Annotated[tuple[Annotated[float, Interval(ge=0.0, le=100.0)], ...], Len(1, 32)]
+PoolSize = Annotated[int, Interval(ge=1, le=1000)]
+Cohorts = Annotated[int, Interval(ge=1, le=1_000_000)]
+Band = Annotated[float, Interval(gt=0.0, le=10.0)]
+World = Literal["physics", "rules"]
+
+
+@dataclass(frozen=True)
+class FitConfig:
+    """The ``simulate.fit`` profile section."""
+
+    pool: PoolSize = 5  # simulated participants per grid point (the same people at every point)
+    cohorts: Cohorts = 400  # resampled cohorts of 5 per grid point
+    seed: Seed = 7  # pool bodies: sample_participants(pool, seed, prefix="fit")
+    time: GridAxis = (0.2, 0.3, 0.4, 0.5)  # grid of each multiplier
+    noise: GridAxis = (0.7,)
+    tol: GridAxis = (1.0,)
+    affine: GridAxis = (0.0, 1.0)  # only for the TPS-PM fit (see pipeline.simulate.fit)
+    learn: GridAxis = (1.0,)
+    spread: GridAxis = (0.0,)  # log-SD of each person's extra pace factor
+    hit_band: Band = 0.30  # an interval wider than +-30 % of the paper's value is no hit
+    jobs: Jobs = 2
+    world: World | None = None  # "physics" or "rules"; None: the profile's simulate.trial.world
+
+    def __post_init__(self) -> None:
+        if self.world not in (None, "physics", "rules"):
+            raise UserError(f"simulate.fit.world = {self.world!r}; expected 'physics', "
+                            "'rules' or null (the trial's world)")
+
 
 People = Annotated[int, Interval(ge=1, le=1000)]
 Seconds = Annotated[float, Interval(ge=0.0, le=3600.0)]

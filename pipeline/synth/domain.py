@@ -162,7 +162,7 @@ def teleop_points(person: Person) -> np.ndarray:
 
     The 16 calibration keyposes of the author scaled to the person's comfortable reach (as
     ``pipeline.mapping.calibsynth`` performs them, un-mirrored) and the corners of the
-    region the simulated tasks' paths cover (``pipeline.simulate.gripper``'s bank region).
+    region the simulated tasks' paths cover (``pipeline.synth.handbank``'s bank region).
     """
     xyz = np.loadtxt(AUTHOR_KEYPOSES, delimiter=",", skiprows=1)
     scale = person.comfortable_reach_m / float(np.linalg.norm(xyz, axis=1).max())
