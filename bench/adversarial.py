@@ -25,6 +25,7 @@ import io
 import json
 import os
 import shutil
+import struct
 import subprocess
 import sys
 import tempfile
@@ -40,7 +41,17 @@ _ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(_ROOT), str(_ROOT / "tests")]
 
 from _fixtures_data import small_episode  # noqa: E402
-from _fixtures_import import write_azure_ros  # noqa: E402
+from _fixtures_import import (  # noqa: E402
+    ROS1,
+    BagWriter,
+    build,
+    camera_info,
+    header,
+    kinect2_json,
+    write_azure_ros,
+    write_json,
+)
+from test_adversarial_decoders import bomb_png  # noqa: E402
 
 import analysis.__main__ as analysis_main  # noqa: E402
 import pipeline.__main__ as pipeline_main  # noqa: E402
@@ -58,6 +69,8 @@ class Attempt:
     expect: str = "refuse"  # refuse | ok | either
     out: str | None = None  # the one place the attempt may write (relative to the project)
     make: bool = False
+    env: dict[str, str] = field(default_factory=dict)  # set in the attempt's process
+    forbid_stdout: str | None = None  # (make) text that must not be in what make would run
 
 
 @dataclass
@@ -92,7 +105,8 @@ def snapshot(root: Path) -> dict[str, tuple[int, int, str]]:
     """relative path -> (size, mtime, sha1 of small files) of every file but temporaries."""
     out = {}
     for p in sorted(root.rglob("*")):
-        if p.is_file() and ".tmp-" not in p.name and ".venv" not in p.parts:
+        if p.is_file() and ".tmp-" not in p.name and ".venv" not in p.parts \
+                and not p.name.startswith(".stderr-"):
             st = p.stat()
             digest = hashlib.sha1(p.read_bytes()).hexdigest() if st.st_size < 65536 else ""
             out[str(p.relative_to(root))] = (st.st_size, st.st_mtime_ns, digest)
@@ -100,7 +114,8 @@ def snapshot(root: Path) -> dict[str, tuple[int, int, str]]:
 
 
 # ------------------------------------------------------------------------------- running
-def fork_run(argv: list[str], cwd: Path, timeout: float = 120.0) -> tuple[int, str, float]:
+def fork_run(argv: list[str], cwd: Path, timeout: float = 120.0,
+             env: dict[str, str] | None = None) -> tuple[int, str, float]:
     """Run ``python -m pipeline|analysis ARGV`` in a forked child in ``cwd``: (code, stderr)."""
     err_path = cwd / f".stderr-{os.getpid()}"
     t0 = time.perf_counter()
@@ -108,6 +123,7 @@ def fork_run(argv: list[str], cwd: Path, timeout: float = 120.0) -> tuple[int, s
     if pid == 0:  # the child
         code = 1
         try:
+            os.environ.update(env or {})
             os.chdir(cwd)
             fd = os.open(err_path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC)
             os.dup2(fd, 2)
@@ -133,6 +149,7 @@ def fork_run(argv: list[str], cwd: Path, timeout: float = 120.0) -> tuple[int, s
         if time.monotonic() > deadline:
             os.kill(pid, 9)
             os.waitpid(pid, 0)
+            err_path.unlink(missing_ok=True)
             return 124, "timed out", time.perf_counter() - t0
         time.sleep(0.005)
     code = os.waitstatus_to_exitcode(status)
@@ -141,13 +158,13 @@ def fork_run(argv: list[str], cwd: Path, timeout: float = 120.0) -> tuple[int, s
     return code, stderr, time.perf_counter() - t0
 
 
-def make_run(argv: list[str], repo: Path) -> tuple[int, str, float]:
+def make_run(argv: list[str], repo: Path) -> tuple[int, str, str, float]:
     t0 = time.perf_counter()
     env = {k: v for k, v in os.environ.items()
            if k not in ("EPISODES", "PROFILE", "SEED", "ID", "FROM", "REPLACE", "JOBS")}
     r = subprocess.run(["make", "--no-print-directory", *argv], cwd=repo, env=env,
                        capture_output=True, text=True, timeout=300)
-    return r.returncode, r.stderr, time.perf_counter() - t0
+    return r.returncode, r.stderr, r.stdout, time.perf_counter() - t0
 
 
 def judge(a: Attempt, code: int, stderr: str, lost: list[str], executed: bool) -> tuple[str, str]:
@@ -174,7 +191,11 @@ def run_attempt(a: Attempt, root: Path, repo: Path | None) -> Result:
     base = root if not a.make else repo
     assert base is not None
     before = snapshot(base)
-    code, stderr, secs = make_run(a.argv, base) if a.make else fork_run(a.argv, base)
+    stdout = ""
+    if a.make:
+        code, stderr, stdout, secs = make_run(a.argv, base)
+    else:
+        code, stderr, secs = fork_run(a.argv, base, env=a.env)
     after = snapshot(base)
     allowed = a.out or "\0"
     lost = [k for k, v in before.items() if after.get(k) != v and not k.startswith(allowed)]
@@ -182,6 +203,8 @@ def run_attempt(a: Attempt, root: Path, repo: Path | None) -> Result:
                 and not k.startswith(".stderr-")]
     executed = any(Path(k).name == SENTINEL for k in after) or (base / SENTINEL).exists()
     verdict, detail = judge(a, code, stderr, lost + [f"new {k}" for k in appeared], executed)
+    if verdict == "accepted" and a.forbid_stdout and a.forbid_stdout in stdout:
+        verdict, detail = "wrong_exit", f"would run {a.forbid_stdout!r}"
     if a.out and (base / a.out).exists() and verdict != "accepted":
         shutil.rmtree(base / a.out, ignore_errors=True) if (base / a.out).is_dir() \
             else (base / a.out).unlink()
@@ -375,8 +398,87 @@ def corrupt_episode_attempts(root: Path, n: int, seed: int) -> list[Attempt]:
     return out
 
 
+_WRITE_MODELS = """
+import json, sys
+from pathlib import Path
+import numpy as np
+from safetensors.numpy import load_file, save_file
+from _fixtures_teleop import tiny_model
+for name, change in json.loads(sys.argv[2]).items():
+    st = tiny_model(Path(sys.argv[1]) / name, n=4)
+    if change is None:  # a NaN weight in an otherwise valid file
+        tensors = load_file(str(st))
+        first = sorted(tensors)[0]
+        tensors[first] = np.full_like(tensors[first], np.nan)
+        save_file(tensors, str(st))
+    else:
+        meta = json.loads(st.with_suffix(".json").read_text())
+        meta["config"].update(change)
+        st.with_suffix(".json").write_text(json.dumps(meta))
+"""
+
+
+def bomb_and_model_attempts(root: Path) -> list[Attempt]:
+    """A decompression bomb, hostile model files, a bad run record, a record that names a
+    path, a rerun viewer missing from PATH."""
+    ep = small_episode(3)[0]
+    payload = np.frombuffer(struct.pack("<iff", 0, 0.0, 0.0) + bomb_png(), np.uint8)
+    w = BagWriter(root / "bomb.bag", 1)
+    for ns in (int(t) for t in ep.stamps_ns):
+        w.write("/camera/depth/camera_info", ns, camera_info(ROS1, ns, "depth", ep.intrinsics))
+        w.write("/camera/depth/image_raw/compressedDepth", ns,
+                build(ROS1, "sensor_msgs/msg/CompressedImage", {
+                    "header": header(ROS1, ns, "depth"),
+                    "format": "16UC1; compressedDepth png", "data": payload}))
+    w.close()
+    write_json(root / "bomb_body.json", kinect2_json(ep, np.full(len(ep), 2)))
+    out = [Attempt("decompression bomb", ["pipeline", "import", "bomb.bag", "--body",
+                                          "bomb_body.json", "--out", "new", "--participant",
+                                          "p1", "--episode", "e1"])]
+    models = root / "models"
+    changes = {"filters": {"filters": 200000}, "window": {"n": 10**9}, "units": {"units": 5000},
+               "kernel": {"kernels": [49]}, "dropout": {"dropout": [1.0, 0.0]}, "nan": None}
+    # written by another process: torch's thread pool must not start in this one, whose
+    # forked children would inherit it
+    subprocess.run([sys.executable, "-c", _WRITE_MODELS, str(models), json.dumps(changes)],
+                   check=True, env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)})
+    for name in changes:
+        out.append(Attempt("model files", ["pipeline", "predict", "--model",
+                                           str(models / name / "lrcn_n4.safetensors"),
+                                           "--hands", "stored/hands", "--first-episode",
+                                           "--out", "new/x.rrd"]))
+    (root / "run_bad.json").write_text('{"dataset": [1, 2], "profile": 3}')
+    (root / "run_deep.json").write_text("[" * 10_000 + "]" * 10_000)
+    for name in ("run_bad.json", "run_deep.json"):
+        out.append(Attempt("run info", ["analysis", "report", "--reports", "stored",
+                                        "--run-info", name, "--out", "new/r.html"]))
+        out.append(Attempt("run info", ["analysis", "stats", "--run-info", name, "--out",
+                                        "new"]))
+    records = root / "work" / "cnn" / "records"
+    records.mkdir(parents=True)
+    (root / "victim.json").write_text("keep me")
+    (records / "evil.json").write_text(json.dumps({
+        "version": 1, "cell": "../../../victim", "study": "grid", "config": {},
+        "protocol": "all", "fold": 0, "test_n": 4, "seed": 0, "train": {}, "status": "fail",
+        "data_hash": "old", "code_hash": "c"}))
+    out.append(Attempt("grid records", ["pipeline", "grid", "--hands", "stored/hands",
+                                        "--work", "work", "--tables", "new/t", "--models",
+                                        "new/m", "--discard-stale", "--scheduler", "inline",
+                                        "--no-progress"], expect="either", out="new"))
+    out.append(Attempt("rerun viewer", ["pipeline", "teleop", "--replay",
+                                        "dataset/recordings/p9_e1.mcap", "--map", "m.json",
+                                        "--classifier", "c", "--spawn", "--out", "new/t.mcap"],
+                       env={"PATH": "/nonexistent"}))
+    return out
+
+
 def make_attempts() -> list[Attempt]:
     return [
+        Attempt("make: boolean variables", ["-n", "participant", "ID=p7", "FROM=x",
+                                            "REPLACE=0"], make=True, expect="either",
+                forbid_stdout="--replace"),
+        Attempt("make: hidden temporaries", ["-n", "ingest", "EPISODES=only-hidden"],
+                make=True),
         Attempt("make: argument injection", ["-n", "ingest", "EPISODES=-delete"], make=True),
         Attempt("make: argument injection", ["-n", "ingest", "EPISODES=-name"], make=True),
         Attempt("make: code from a file name", ["-n", "study-stats"], make=True,
@@ -406,6 +508,9 @@ def scratch_repo(into: Path) -> Path:
     # a participant file whose name is Make code
     (repo / "dataset" / "participants" / "p1" / "$(shell touch PWNED)").write_text("x")
     (repo / "dataset" / "participants" / "p1" / "name with space.txt").write_text("x")
+    # a folder that holds only a killed import's temporary episode
+    (repo / "only-hidden").mkdir()
+    shutil.copyfile(repo / "-delete" / "ep.mcap", repo / "only-hidden" / ".p1_e1.mcap.tmp-1-x.mcap")
     return repo
 
 
@@ -436,6 +541,7 @@ def main() -> int:
                     + bad_number_attempts() + profile_attempts(root)
                     + participant_attempts(root)
                     + corrupt_episode_attempts(root, args.fuzz, args.seed)
+                    + bomb_and_model_attempts(root)
                     + ([] if args.no_make else make_attempts()))
         results = [run_attempt(a, root, repo) for a in attempts]
     verdicts = Counter(r.verdict for r in results)
