@@ -20,9 +20,9 @@ import pandas as pd  # noqa: E402
 
 from analysis import schema  # noqa: E402
 from analysis.participants import natural_key  # noqa: E402
-from pipeline.atomic import atomic_path, write_json  # noqa: E402
-from pipeline.errors import UserError  # noqa: E402
 from study import outputs
+from study.atomic import atomic_path, write_json  # noqa: E402
+from study.errors import UserError  # noqa: E402
 from study.jsonio import read_json
 
 COLORS: Final[dict[str, str]] = {"NA-PM": "#4C72B0", "TPS-PM": "#DD8452"}

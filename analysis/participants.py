@@ -15,9 +15,9 @@ import shutil
 from pathlib import Path
 from typing import Final
 
-from pipeline.atomic import atomic_dir
-from pipeline.errors import UserError
 from study import folders, schema
+from study.atomic import atomic_dir
+from study.errors import UserError
 from study.folders import (
     Participant,
     likert_frame,

@@ -31,9 +31,9 @@ import pandas as pd
 from scipy import stats
 
 from analysis.stats import outcomes as study_outcomes
-from pipeline.atomic import atomic_path, write_json
-from pipeline.errors import UserError
 from study import outputs
+from study.atomic import atomic_path, write_json
+from study.errors import UserError
 from study.folders import likert_frame, load_root, trials_frame
 from study.jsonio import read_json_object
 from study.vocabulary import NA_PM as NA
@@ -228,10 +228,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from pipeline.simulate.config import load_config, read_cohort_record
+    from pipeline.profiles import load_section_config
+    from pipeline.simulate.config import SimulateConfig, read_cohort_record
 
     outputs.claim_dir(args.out, "analysis power", inputs=[args.cohort])
-    cohort, cfg = read_cohort_record(args.cohort, load_config(args.profile), args.hand_source)
+    cohort, cfg = read_cohort_record(
+        args.cohort, load_section_config(args.profile, "simulate", SimulateConfig),
+        args.hand_source)
     people = load_root(args.cohort / "participants", source="simulated")
     if not people:
         raise UserError(f"{args.cohort / 'participants'}: no simulated participants")

@@ -19,9 +19,9 @@ from jinja2 import Environment, FileSystemLoader, StrictUndefined
 
 from analysis.report_sections import Inputs, build_sections
 from analysis.stats import load_reference, read_run_info
-from pipeline.atomic import atomic_path
 from pipeline.cli import add_force_argument
 from study import outputs
+from study.atomic import atomic_path
 
 TEMPLATES: Final[Path] = Path(__file__).with_name("templates")
 

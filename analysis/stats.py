@@ -34,9 +34,9 @@ from analysis.participants import (
     natural_key,
     trials_frame,
 )
-from pipeline.atomic import atomic_path, write_json
-from pipeline.errors import UserError
 from study import outputs
+from study.atomic import atomic_path, write_json
+from study.errors import UserError
 from study.jsonio import read_json
 
 REFERENCE_FILE: Final[Path] = Path(__file__).with_name("paper_reference.json")

@@ -49,7 +49,6 @@ import numpy as np
 import torch
 from scipy.optimize import nnls
 
-from pipeline.atomic import write_json
 from pipeline.classify.data import cell_sets, load_hands
 from pipeline.classify.grid import grid_cells, load_classifier_profile, with_n
 from pipeline.classify.halving import ETA, rung_epochs
@@ -64,6 +63,7 @@ from pipeline.classify.records import RecordStore, code_hash
 from pipeline.classify.search import dask_client, run_specs
 from pipeline.classify.streaming import StreamingClassifier
 from pipeline.classify.train import TrainConfig, WindowSet, fit, predict_proba
+from study.atomic import write_json
 
 PAPER_LRCN = LRCNConfig((3, 3), 16, 250, (0.5, 0.5), n=15)  # Table 2 row 1 (Table 3's model)
 PAPER_LRCN_ROW2 = LRCNConfig((3, 5), 128, 50, (0.0, 0.0), n=15)  # Table 2 row 2, tied first

@@ -33,7 +33,6 @@ from typing import Any, Final
 
 import numpy as np
 
-from pipeline.atomic import write_json
 from pipeline.classify.data import cell_sets, load_hands
 from pipeline.classify.deployed import deploy_section, family_augment, resolve, train_deployed
 from pipeline.classify.generalise import protocol_settings
@@ -41,6 +40,7 @@ from pipeline.classify.realpalms import read_real_palms, score_real_palms
 from pipeline.classify.train import predict_proba
 from pipeline.profiles import profile_section
 from pipeline.windows import DISTANCE_BINS, label_change_distance, label_distance_counts
+from study.atomic import write_json
 
 #: name -> (family, augmented, epochs, epochs averaged, the recipe whose frozen conv layers
 #: it starts from or None); trained in this order

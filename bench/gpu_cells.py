@@ -20,12 +20,12 @@ from pathlib import Path
 
 import torch
 
-from pipeline.atomic import write_json
 from pipeline.classify.data import load_hands
 from pipeline.classify.grid import Cell, load_classifier_profile
 from pipeline.classify.models import CNNConfig, LRCNConfig
 from pipeline.classify.records import code_hash, run_cell
 from pipeline.classify.train import resolve_device
+from study.atomic import write_json
 
 MODELS = {"lrcn": LRCNConfig((3, 3), 16, 250, (0.5, 0.5), n=15),
           "cnn": CNNConfig((5, 5), 32, (120, 80), (0.5, 0.5))}

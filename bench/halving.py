@@ -30,13 +30,13 @@ from pathlib import Path
 import numpy as np
 from scipy.stats import spearmanr
 
-from pipeline.atomic import atomic_path, write_json
 from pipeline.classify.data import load_hands
 from pipeline.classify.grid import grid_cells, load_classifier_profile
 from pipeline.classify.halving import halving_search
 from pipeline.classify.records import RecordStore, code_hash
 from pipeline.classify.search import dask_client, run_specs
 from pipeline.classify.tables import aggregate
+from study.atomic import atomic_path, write_json
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "classifier.md"
 BEGIN, END = "<!-- halving-validation:begin -->", "<!-- halving-validation:end -->"

@@ -36,7 +36,6 @@ from typing import Any
 import numpy as np
 import torch
 
-from pipeline.atomic import write_json
 from pipeline.classify import predict_episode
 from pipeline.classify.adapt import (
     closed_fill,
@@ -50,6 +49,7 @@ from pipeline.classify.adapt import (
 from pipeline.classify.generalise import HELD_OUT_OFFSET, protocol_settings, score_banks
 from pipeline.classify.modelfile import load_model
 from pipeline.kinect import FPS
+from study.atomic import write_json
 
 LAMBDAS = (0.01, 0.001)
 
@@ -57,11 +57,13 @@ LAMBDAS = (0.01, 0.001)
 def _render(args: tuple) -> tuple[Any, Any]:
     """(prompt crops, valid, prompt), bank of one participant (a worker's job)."""
     from pipeline.mapping.calibsynth import hand_prompt_crops
-    from pipeline.mapping.config import load_config
+    from pipeline.mapping.config import MappingConfig
+    from pipeline.profiles import load_section_config
     from pipeline.synth.handbank import render_bank
 
     sp, profile, frames, seed, crop = args
-    return hand_prompt_crops(sp, load_config(profile), crop), render_bank(sp, frames, seed, crop)
+    return (hand_prompt_crops(sp, load_section_config(profile, "mapping", MappingConfig), crop),
+            render_bank(sp, frames, seed, crop))
 
 
 def head_inputs(model: Any, crops: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -48,7 +48,6 @@ from typing import Any
 import numpy as np
 import torch
 
-from pipeline.atomic import write_json
 from pipeline.classify.data import cell_sets, load_hands
 from pipeline.classify.deployed import deploy_section, train_recipes
 from pipeline.classify.generalise import (
@@ -64,6 +63,7 @@ from pipeline.classify.realpalms import read_real_palms, score_real_palms
 from pipeline.classify.train import predict_proba
 from pipeline.profiles import profile_section
 from pipeline.windows import DISTANCE_BINS, label_change_distance, label_distance_counts
+from study.atomic import write_json
 
 
 def sim_failures(sim: Path) -> dict[str, Any]:

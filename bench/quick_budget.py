@@ -16,10 +16,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from pipeline.atomic import write_json
 from pipeline.classify.data import cell_sets, load_hands
 from pipeline.classify.models import CNNConfig, LRCNConfig, build_model
 from pipeline.classify.train import TrainConfig, fit, metrics, predict_proba
+from study.atomic import write_json
 
 BEST_LRCN = LRCNConfig((5, 5), 8, 50, (0.0, 0.0), n=15)  # best of the quick grid (3 epochs)
 BEST_CNN = CNNConfig((5, 5), 8, (120, 80), (0.0, 0.0))

@@ -33,22 +33,23 @@ import numpy as np
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-from pipeline.atomic import write_json  # noqa: E402
+from study.atomic import write_json  # noqa: E402
 
 
 def _attempts(people: list[Any], maps: list[Any], cfg: Any, scene: Any, profile: str,
               world: str, tasks: tuple[int, ...]) -> list[dict[str, Any]]:
     """First attempts of ``tasks`` x both mappings per participant in ``world`` (one core)."""
     from pipeline.mapping.mapfile import map_from_dict
+    from pipeline.profiles import load_section_config
     from pipeline.simulate.cohort import _workspace, attempt_rng
     from pipeline.simulate.gripper import IdealHandState, closure_shift
     from pipeline.simulate.maps import MAPPINGS, from_pose_map
     from pipeline.simulate.tasks import TASKS
     from pipeline.simulate.trial import AttemptRunner
-    from pipeline.teleop.config import load_config as teleop_config
+    from pipeline.teleop.config import TeleopConfig
 
     ws, clamp = _workspace(profile)
-    tcfg = teleop_config(profile)
+    tcfg = load_section_config(profile, "teleop", TeleopConfig)
     trial = dataclasses.replace(cfg.trial, keep_log=False, world=world)
     out = []
     for sp, doc in zip(people, maps, strict=True):
@@ -88,12 +89,13 @@ def main() -> int:
                     help="participants of the fitted physics cohort (failure fractions)")
     args = ap.parse_args()
 
-    from pipeline.simulate.config import load_config
+    from pipeline.profiles import load_section_config
+    from pipeline.simulate.config import SimulateConfig
     from pipeline.simulate.fit import Pool, _calibrate, run_fit, write_fit
     from pipeline.simulate.participant import sample_participants
     from pipeline.simulate.scene import load_scene
 
-    cfg = load_config(args.profile)
+    cfg = load_section_config(args.profile, "simulate", SimulateConfig)
     scene = load_scene()
     res: dict[str, Any] = {"machine": platform.processor() or platform.machine(),
                            "profile": args.profile}

@@ -30,14 +30,15 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from pipeline.atomic import write_json
 from pipeline.episode import open_episode
+from pipeline.profiles import load_section_config
 from pipeline.teleop.cli import map_of
 from pipeline.teleop.components import load_mapping, load_streaming_classifier
-from pipeline.teleop.config import load_config
+from pipeline.teleop.config import TeleopConfig
 from pipeline.teleop.loop import COMPUTE_STAGES, TeleopLoop, run_loop
 from pipeline.teleop.output import TeleopBagWriter
 from pipeline.teleop.sources import FrameListSource
+from study.atomic import write_json
 
 
 def decode_ms(path: Path) -> tuple[list, np.ndarray, object, float]:
@@ -64,7 +65,7 @@ def main() -> int:
     ap.add_argument("--out", type=Path, default=Path("bench/results/teleop.json"))
     args = ap.parse_args()
 
-    cfg = load_config(args.profile)
+    cfg = load_section_config(args.profile, "teleop", TeleopConfig)
     torch.set_num_threads(1)
     clf = load_streaming_classifier(args.classifier, cfg)  # also sets torch to cfg.torch_threads
     torch.set_num_threads(1)  # the benchmark is defined on one core, whatever the profile

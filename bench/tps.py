@@ -23,10 +23,10 @@ import numpy as np
 import scipy
 from scipy.interpolate import RBFInterpolator
 
-from pipeline.atomic import write_json
 from pipeline.mapping.calibsynth import author_keyposes
 from pipeline.mapping.tps import SCIPY_KERNEL, ThinPlateSpline
 from pipeline.robot.keyposes import default_robot_keyposes
+from study.atomic import write_json
 
 
 def _per_call(fn, args: list, repeats: int) -> float:

@@ -23,12 +23,13 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from pipeline.windows import load_hands
+from pipeline.hands_dataset import read_hands
 
 root = Path.cwd()
 while not (root / "pyproject.toml").exists() and root != root.parent:
     root = root.parent
-frames, index = load_hands(root / "dataset" / "derived" / "hands")
+hands = read_hands(root / "dataset" / "derived" / "hands")
+frames, index = hands.frames, hands.index
 print(f"{len(index)} frames, {index.valid.sum()} valid, "
       f"{index.participant.nunique()} people, {index.groupby(['participant', 'episode']).ngroups}"
       " episodes")

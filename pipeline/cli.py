@@ -9,8 +9,8 @@ import sys
 from collections.abc import Callable, Sequence
 from typing import NoReturn
 
-from pipeline.errors import EXIT_USER_ERROR, UserError
 from study import outputs
+from study.errors import EXIT_USER_ERROR, UserError
 
 
 def run_commands(prog: str, description: str, commands: dict[str, str],

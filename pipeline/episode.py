@@ -5,7 +5,7 @@ An episode is one continuous recording of one person. Frames are driven by the d
 matched to each frame by the nearest header stamp within half a frame period.
 
 Reading validates everything a later stage relies on and raises :class:`EpisodeError`
-(a :class:`~pipeline.errors.UserError`) with one line saying what is wrong and where.
+(a :class:`~study.errors.UserError`) with one line saying what is wrong and where.
 """
 
 from __future__ import annotations
@@ -34,9 +34,9 @@ from mcap_ros2._vendor.rosidl_adapter.parser import InvalidSpecification, Invali
 from mcap_ros2.decoder import DecoderFactory
 
 from pipeline import rosmsg
-from pipeline.atomic import atomic_path
-from pipeline.errors import UserError
 from pipeline.kinect import KINECT_V2, N_JOINTS, Intrinsics
+from study.atomic import atomic_path
+from study.errors import UserError
 from study.ids import check_id
 
 #: Version of the episode format; readers accept the same major version (1.0: 512 x 424

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pipeline.errors import UserError
+from study.errors import UserError
 from study.jsonio import read_json
 
 #: chunk compression of generated episodes. lz4 rather than MCAP's default zstd: on a

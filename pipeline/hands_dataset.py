@@ -26,8 +26,8 @@ from typing import Any, Final
 import numpy as np
 import pandas as pd
 
-from pipeline.atomic import atomic_dir, write_json
-from pipeline.errors import UserError
+from study.atomic import atomic_dir, write_json
+from study.errors import UserError
 from study.jsonio import read_json
 
 FORMAT: Final[str] = "tps-lrcn-teleop/hand-crops"

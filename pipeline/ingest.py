@@ -17,7 +17,6 @@ import numpy as np
 import pandas as pd
 
 from pipeline.episode import open_episode
-from pipeline.errors import UserError
 from pipeline.hands import CropConfig, crop_hand
 from pipeline.hands_dataset import (
     HAND_DATASET_FILES,
@@ -29,6 +28,7 @@ from pipeline.hands_dataset import (
 )
 from pipeline.profiles import profile_section
 from study import outputs
+from study.errors import UserError
 
 
 @dataclass

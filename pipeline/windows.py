@@ -8,26 +8,14 @@ or people, never from windows, so no recording contributes to both sides of a sp
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Final
 
 import numpy as np
 import pandas as pd
-import torch
-from torch.utils.data import Dataset
 
-from pipeline.errors import UserError
+from study.errors import UserError
 
 PROTOCOLS = ("episode", "person")
-
-
-def load_hands(directory: str | Path) -> tuple[np.ndarray, pd.DataFrame]:
-    """``frames.npy`` (memory-mapped, (N, 50, 50) uint8) and ``index.parquet`` of an ingest,
-    read and checked by :func:`pipeline.hands_dataset.read_hands`."""
-    from pipeline.hands_dataset import read_hands
-
-    data = read_hands(directory)
-    return data.frames, data.index
 
 
 def window_ends(index: pd.DataFrame, n: int, require_valid: bool = True,
@@ -55,39 +43,6 @@ def window_ends(index: pd.DataFrame, n: int, require_valid: bool = True,
             good &= ep["label"].to_numpy() >= 0
         ends.append(rows[good])
     return np.concatenate(ends) if ends else np.zeros(0, dtype=np.int64)
-
-
-class WindowDataset(Dataset):
-    """Windows of ``n`` crops ending at ``ends``: item i -> (x (n, 1, 50, 50) float32, y int64).
-
-    frames: (N, 50, 50) uint8 array (memory-mapped is fine); labels come from ``index``.
-    For n = 1 this is the single-image dataset of the CNN.
-    """
-
-    def __init__(self, frames: np.ndarray, index: pd.DataFrame, ends: np.ndarray, n: int):
-        self.frames = frames
-        self.labels = index["label"].to_numpy()
-        self.ends = np.asarray(ends, dtype=np.int64)
-        self.n = n
-        self._offsets = np.arange(-n + 1, 1, dtype=np.int64)
-
-    def __len__(self) -> int:
-        return len(self.ends)
-
-    def rows(self, i: int) -> np.ndarray:
-        """Rows of frames.npy that make window i, oldest first."""
-        return self.ends[i] + self._offsets
-
-    def __getitem__(self, i: int) -> tuple[torch.Tensor, torch.Tensor]:
-        x = np.asarray(self.frames[self.rows(i)], dtype=np.float32)[:, None]
-        return torch.from_numpy(x), torch.tensor(int(self.labels[self.ends[i]]))
-
-    def batch(self, idx: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
-        """Many windows at once: x (B, n, 1, 50, 50), y (B,), one fancy-indexing read."""
-        rows = self.ends[idx][:, None] + self._offsets[None, :]
-        x = np.asarray(self.frames[rows.ravel()], dtype=np.float32)
-        x = x.reshape(len(idx), self.n, 1, *x.shape[1:])
-        return torch.from_numpy(x), torch.from_numpy(self.labels[self.ends[idx]].astype(np.int64))
 
 
 def folds(index: pd.DataFrame, protocol: str = "episode") -> list[tuple[set, set]]:

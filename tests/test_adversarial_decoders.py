@@ -54,7 +54,6 @@ from pipeline.episode import (
     read_episode,
     write_episode,
 )
-from pipeline.errors import UserError
 from pipeline.importers import ImportFailure
 from pipeline.importers import depth as depth_mod
 from pipeline.importers.assemble import ImportOptions, import_recording
@@ -62,6 +61,7 @@ from pipeline.importers.bodies import read_body_file
 from pipeline.importers.depth import compressed_to_mm, image_to_mm
 from pipeline.importers.mkv import _read_depth
 from pipeline.kinect import Intrinsics
+from study.errors import UserError
 
 ROOT = Path(__file__).resolve().parents[1]
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"

@@ -23,7 +23,7 @@ from _fixtures_teleop import episode_file, map_file, tiny_model
 
 from pipeline.__main__ import COMMANDS
 from pipeline.cli import run_commands
-from pipeline.errors import UserError
+from study.errors import UserError
 
 REPO = Path(__file__).parents[1]
 PROFILES = REPO / "pipeline" / "profiles"

@@ -15,7 +15,7 @@ from _fixtures_analysis import EXAMPLE, REPO, copy_paper, snapshot, write_partic
 
 from analysis import participants as parts
 from analysis.participants import add_participant, load_root
-from pipeline.errors import UserError
+from study.errors import UserError
 
 
 def _cli(*args: str, cwd: Path = REPO) -> subprocess.CompletedProcess[str]:

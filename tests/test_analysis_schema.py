@@ -11,7 +11,7 @@ from _fixtures_analysis import TRIALS_HEADER, complete_trials, write_participant
 
 from analysis import schema
 from analysis.participants import load_participant, load_root
-from pipeline.errors import UserError
+from study.errors import UserError
 
 
 def _trials(*rows: str) -> str:

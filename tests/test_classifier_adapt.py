@@ -27,8 +27,8 @@ from pipeline.classify.adapt import (
     save_hand_calibration,
 )
 from pipeline.cli import run_commands
-from pipeline.errors import UserError
 from pipeline.teleop.filters import GripperConfig
+from study.errors import UserError
 
 
 def test_threshold_follows_a_user_whose_open_hand_reads_high():

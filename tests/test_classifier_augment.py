@@ -15,7 +15,7 @@ from pipeline.classify.augment import (
 )
 from pipeline.classify.models import CNNConfig, LRCNConfig, build_model
 from pipeline.classify.train import TrainConfig, WindowSet, fit
-from pipeline.errors import UserError
+from study.errors import UserError
 
 
 def crops(n: int, seed: int = 0) -> np.ndarray:

@@ -16,9 +16,9 @@ import time
 from pathlib import Path
 
 import pytest
+from _fixtures_classifier import make_hands, tiny_profile
 
 from pipeline.classify.records import RecordStore
-from tests._fixtures_classifier import make_hands, tiny_profile
 
 ROOT = Path(__file__).resolve().parents[1]
 DASK = Path(sys.executable).with_name("dask")

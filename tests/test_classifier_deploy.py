@@ -14,7 +14,7 @@ from pipeline.classify.deployed import PAPER_BEST, features_source, resolve, tra
 from pipeline.classify.modelfile import load_model, read_meta
 from pipeline.classify.models import build_model, config_from_dict, weight_count
 from pipeline.cli import run_commands
-from pipeline.errors import UserError
+from study.errors import UserError
 
 DEPLOY = {"augment": True,
           "train": {"epochs": 2, "batch_size": 16, "lr": 0.003, "windows_per_epoch": None},

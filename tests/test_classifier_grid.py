@@ -12,6 +12,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+from _fixtures_classifier import make_hands, tiny_profile
 
 from pipeline.classify import records as records_mod
 from pipeline.classify.data import load_hands
@@ -20,8 +21,7 @@ from pipeline.classify.records import RecordStore, check_record
 from pipeline.classify.search import dask_client
 from pipeline.classify.study import run_study
 from pipeline.cli import run_commands
-from pipeline.errors import UserError
-from tests._fixtures_classifier import make_hands, tiny_profile
+from study.errors import UserError
 
 ROOT = Path(__file__).resolve().parents[1]
 TABLES = ("cnn_top10.csv", "lrcn_top10.csv", "lrcn_seqlen.csv")

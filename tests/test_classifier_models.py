@@ -21,7 +21,7 @@ from pipeline.classify.models import (
     torch_weight_count,
     weight_count,
 )
-from pipeline.errors import UserError
+from study.errors import UserError
 
 # Table 1 (top-10 CNNs): F, S, D, P, weights
 TABLE1 = [

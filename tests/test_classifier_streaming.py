@@ -18,7 +18,7 @@ from pipeline.classify import (
     save_model,
 )
 from pipeline.classify.streaming import episode_rows
-from pipeline.errors import UserError
+from study.errors import UserError
 
 
 def _crops(t: int, seed: int = 0) -> np.ndarray:

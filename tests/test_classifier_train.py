@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from _fixtures_classifier import make_hands
 
 from pipeline.classify.baseline import FractionThreshold, baseline_scores
 from pipeline.classify.data import cell_sets, load_hands, window_rows
@@ -19,8 +20,7 @@ from pipeline.classify.train import (
     predict_proba,
     steps_per_epoch,
 )
-from pipeline.errors import UserError
-from tests._fixtures_classifier import make_hands
+from study.errors import UserError
 
 
 @pytest.fixture(scope="module")

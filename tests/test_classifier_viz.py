@@ -5,13 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from _fixtures_classifier import make_hands
 from rerun.chunk import RrdReader
 
 from pipeline.classify import LRCNConfig, StreamingClassifier, build_model
 from pipeline.classify.data import load_hands
-from pipeline.errors import UserError
 from pipeline.viz.classifier import episode_predictions, log_predictions
-from tests._fixtures_classifier import make_hands
+from study.errors import UserError
 
 
 def _scalars(path, entity: str) -> np.ndarray:

@@ -2,7 +2,7 @@
 
 Whatever is truncated, flipped or overwritten, reading an episode (what ingest, viz and
 calibrate do) and decoding a recorded depth message either succeed or raise
-:class:`~pipeline.errors.UserError`; never any other exception. Bounded: 80 examples a test,
+:class:`~study.errors.UserError`; never any other exception. Bounded: 80 examples a test,
 derandomised, so the file runs in seconds and the same way every time
 (``FUZZ_EXAMPLES=5000 FUZZ_SEED=1`` runs a longer, random search).
 """
@@ -25,7 +25,6 @@ from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 from pipeline.episode import MAX_SIDE, Episode, open_episode, write_episode
-from pipeline.errors import UserError
 from pipeline.importers.depth import (
     compressed_to_mm,
     decode_png16,
@@ -33,6 +32,7 @@ from pipeline.importers.depth import (
     image_to_mm,
 )
 from pipeline.kinect import Intrinsics
+from study.errors import UserError
 
 ROOT = Path(__file__).resolve().parents[1]
 FUZZ = settings(max_examples=int(os.environ.get("FUZZ_EXAMPLES", "80")), deadline=None,

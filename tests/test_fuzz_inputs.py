@@ -14,8 +14,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from pipeline.errors import UserError
 from pipeline.profiles import SECTIONS, build_config, check_profile, section_schema
+from study.errors import UserError
 
 REPO = Path(__file__).parents[1]
 QUICK = json.loads((REPO / "pipeline" / "profiles" / "quick.json").read_text())

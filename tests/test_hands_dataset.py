@@ -13,7 +13,6 @@ from _fixtures_data import small_episode
 
 from pipeline.classify.data import load_hands
 from pipeline.episode import write_episode
-from pipeline.errors import UserError
 from pipeline.hands_dataset import (
     FEATURES,
     FORMAT_VERSION,
@@ -24,6 +23,7 @@ from pipeline.hands_dataset import (
     write_hands,
 )
 from pipeline.ingest import ingest
+from study.errors import UserError
 
 
 @pytest.fixture(scope="module")

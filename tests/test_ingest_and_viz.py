@@ -13,9 +13,9 @@ import rerun.chunk as rrc
 from _fixtures_data import small_episode
 
 from pipeline.episode import write_episode
+from pipeline.hands_dataset import read_hands
 from pipeline.ingest import INDEX_COLUMNS, ingest
 from pipeline.viz.episode import log_episode
-from pipeline.windows import load_hands
 
 
 @pytest.fixture(scope="module")
@@ -30,7 +30,8 @@ def bags(tmp_path_factory):
 
 def test_ingest_writes_every_frame_with_a_reason(bags, tmp_path):
     summary = ingest(bags, tmp_path / "hands")
-    frames, index = load_hands(tmp_path / "hands")
+    hands = read_hands(tmp_path / "hands")
+    frames, index = hands.frames, hands.index
     assert tuple(index.columns) == INDEX_COLUMNS
     assert len(index) == len(frames) == 24 == summary["frames"]
     assert frames.shape[1:] == (50, 50) and frames.dtype == np.uint8

@@ -19,7 +19,8 @@ from _fixtures_make import REPO, copy_tree, make
 
 from pipeline.episode import open_episode, read_episode, write_episode
 from pipeline.mapping.calibsynth import synthesize as calibration_synth
-from pipeline.mapping.config import load_config as mapping_config
+from pipeline.mapping.config import MappingConfig
+from pipeline.profiles import load_section_config
 from pipeline.synth.cli import synthesize
 from pipeline.synth.episodes import SynthConfig
 
@@ -40,7 +41,8 @@ def recordings(root: Path) -> Path:
     for k, f in enumerate(sorted(gen.glob("*.mcap")), 1):
         shutil.copy(f, recs / f"take-{k}-of-someone.mcap")
     cal = root / "cal"
-    calibration_synth(cal, mapping_config(str(TINY)), n_people=1, seed=5, jobs=1)
+    calibration_synth(cal, load_section_config(str(TINY), "mapping", MappingConfig), n_people=1,
+                      seed=5, jobs=1)
     (recs / "calibration").mkdir()
     second = open_episode(recs / "take-2-of-someone.mcap").meta.participant
     for k, f in enumerate(sorted(cal.glob("*.mcap")), 1):

@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import numpy as np
+from _fixtures_mapping import person, rigid
 
 from pipeline.kinect import JOINT
 from pipeline.mapping import arm_length, arm_vector, normalised_arm_vector, torso_basis
 from pipeline.mapping.arm import mirror_h, tracked
-from tests._fixtures_mapping import person, rigid
 
 
 def _skeletons(n: int = 20, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:

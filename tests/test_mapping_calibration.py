@@ -10,15 +10,15 @@ import sys
 
 import numpy as np
 import pytest
+from _fixtures_mapping import FAST, X_AUTHOR, person, session
 
 from pipeline.cli import run_commands
 from pipeline.episode import Episode, read_episode, write_episode
-from pipeline.errors import UserError
 from pipeline.mapping import arm_vector, load_map
 from pipeline.mapping.calibsynth import person_keyposes, plan_attempts
 from pipeline.mapping.config import CalibSynthConfig
 from pipeline.mapping.session import STRETCH_PROMPT, holds_from_episode
-from tests._fixtures_mapping import FAST, X_AUTHOR, person, session
+from study.errors import UserError
 
 COMMANDS = {"calibrate": "pipeline.calibrate_cli"}  # the command (with --rrd-dir)
 

@@ -9,15 +9,15 @@ import json
 import numpy as np
 import pytest
 import rerun.chunk as rrc
+from _fixtures_mapping import X_AUTHOR, Y_ROBOT
 
 from pipeline.cli import run_commands
-from pipeline.errors import UserError
 from pipeline.mapping import save_map
 from pipeline.mapping.calibrate import fit_pose_map
 from pipeline.mapping.compare import COLUMNS, compare_maps, hand_grid, hull_gauge
 from pipeline.mapping.config import CompareConfig, MappingConfig
 from pipeline.viz.calibration import log_calibration
-from tests._fixtures_mapping import X_AUTHOR, Y_ROBOT
+from study.errors import UserError
 
 SMALL = dataclasses.replace(MappingConfig(), compare=CompareConfig(
     hand_samples=3000, hand_grid_step_m=0.006, coverage_voxel_m=0.02))

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _fixtures_mapping import Y_ROBOT, person, session
 
 from pipeline.mapping import MappingError, NaiveAffineMap, arm_vector
 from pipeline.mapping.napm import stretch_arm_length
 from pipeline.mapping.session import STRETCH_PROMPT
-from tests._fixtures_mapping import Y_ROBOT, person, session
 
 U_RANGE = [[-0.3, -0.45, 0.35], [0.35, 0.0, 0.85]]
 BOUNDS = np.stack([Y_ROBOT.min(0), Y_ROBOT.max(0)])

@@ -6,11 +6,11 @@ import itertools
 
 import numpy as np
 import pytest
+from _fixtures_mapping import X_AUTHOR, Y_ROBOT
 
 from pipeline.mapping import CalibrationQA
 from pipeline.mapping.config import HoldConfig
 from pipeline.mapping.session import Hold
-from tests._fixtures_mapping import X_AUTHOR, Y_ROBOT
 
 
 def _codes(qa: CalibrationQA) -> set[str]:

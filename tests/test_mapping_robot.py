@@ -7,10 +7,10 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 
-from pipeline.errors import UserError
 from pipeline.robot import default_robot, default_robot_keyposes
 from pipeline.robot.kinematics import URDF_PATH
 from pipeline.robot.workspace import RobotWorkspace, default_workspace
+from study.errors import UserError
 
 # DESIGN.md: origin z (or x for joint4), axis, limits
 DESIGN = {"joint1": ((0, 0, 0.155), "0 0 1", (-2.792526803, 2.792526803)),

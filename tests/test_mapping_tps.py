@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _fixtures_mapping import X_AUTHOR, Y_ROBOT
 from scipy.interpolate import RBFInterpolator
 
-from pipeline.errors import UserError
 from pipeline.mapping import MappingError, ThinPlateSpline
 from pipeline.mapping.tps import SCIPY_KERNEL
-from tests._fixtures_mapping import X_AUTHOR, Y_ROBOT
+from study.errors import UserError
 
 KERNELS = ("r", "r2logr")
 

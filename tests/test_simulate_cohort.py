@@ -9,13 +9,13 @@ import pytest
 from _fixtures_simulate import ROOT, participants, pose_map, run_cli, scene_and_clamp
 
 from analysis.participants import load_root
-from pipeline.errors import UserError
 from pipeline.mapping.mapfile import save_map
 from pipeline.simulate import cohort as cohort_mod
 from pipeline.simulate.cohort import Resources, draw_cohort, mapping_order, write_cohort
 from pipeline.simulate.config import SimulateConfig
 from pipeline.simulate.maps import from_pose_map
 from pipeline.simulate.tasks import TASKS
+from study.errors import UserError
 
 
 def test_participant_without_an_accepted_calibration_is_refused(tmp_path):

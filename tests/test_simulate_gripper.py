@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pipeline.errors import UserError
 from pipeline.simulate.gripper import HandBank, IdealHandState, ReplayHandState
 from pipeline.synth.handbank import CLOSED, CLOSING, OPEN, OPENING
+from study.errors import UserError
 
 
 def _bank() -> HandBank:

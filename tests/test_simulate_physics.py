@@ -10,13 +10,13 @@ import numpy as np
 import pytest
 from _fixtures_simulate import run_cli
 
-from pipeline.errors import UserError
 from pipeline.robot.kinematics import URDF_PATH
 from pipeline.simulate.physics.config import MujocoConfig
 from pipeline.simulate.physics.mjcf import read_urdf
 from pipeline.simulate.physics.world import PhysicsWorld
 from pipeline.simulate.scene import Region, load_scene
 from pipeline.simulate.tasks import TASKS, initial_cubes
+from study.errors import UserError
 
 
 @pytest.fixture(scope="module")

@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 from _fixtures_simulate import run_cli, scene_and_clamp
 
-from pipeline.errors import UserError
 from pipeline.robot.keyposes import default_robot_keyposes
 from pipeline.simulate.scene import (
     DEFAULT_SCENE,
@@ -17,6 +16,7 @@ from pipeline.simulate.scene import (
     regions_overlap,
     scene_from_dict,
 )
+from study.errors import UserError
 
 
 def _doc() -> dict:

@@ -5,13 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pipeline.errors import UserError
 from pipeline.kinect import JOINT, KINECT_V2
 from pipeline.synth.body import DEFAULT_SHAPE, BodyPose, HandShape, _hand_parts, pose_body
 from pipeline.synth.domain import DomainConfig, draw_domain, teleop_points
 from pipeline.synth.episodes import SynthConfig, generate_episode
 from pipeline.synth.people import sample_people
 from pipeline.synth.render import SENSORS, sensor_depth_mm
+from study.errors import UserError
 
 
 def test_default_shape_is_the_original_hand():

@@ -104,8 +104,8 @@ def test_classifier_crop_mismatch(inputs, tmp_path, capsys):
 
 def test_crop_recorded_with_the_model_must_match(inputs, tmp_path):
     from pipeline.classify.deploy import check_classifier
-    from pipeline.errors import UserError
     from pipeline.teleop.config import TeleopConfig
+    from study.errors import UserError
 
     cfg = TeleopConfig()
     meta = {"crop": {"k": 50.0, "threshold_m": 0.2, "size": 50, "depth_window": 5}}

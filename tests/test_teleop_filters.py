@@ -7,7 +7,6 @@ import math
 import numpy as np
 import pytest
 
-from pipeline.errors import UserError
 from pipeline.teleop.filters import (
     GripperConfig,
     GripperDebouncer,
@@ -15,6 +14,7 @@ from pipeline.teleop.filters import (
     OneEuroFilter,
     smoothing_factor,
 )
+from study.errors import UserError
 
 DT = 33_333_333  # ns, 30 FPS
 

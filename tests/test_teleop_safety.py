@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from _fixtures_teleop import BoxWorkspace
 
-from pipeline.errors import UserError
 from pipeline.teleop.safety import Flag, InterventionCounts, SafetyConfig, SafetyGate
+from study.errors import UserError
 
 BOX = BoxWorkspace([0.0, -0.2, 0.0], [0.4, 0.2, 0.3])
 INSIDE = np.array([0.2, 0.0, 0.1])

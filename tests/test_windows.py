@@ -6,8 +6,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline.errors import UserError
-from pipeline.windows import WindowDataset, folds, rows_of, window_ends
+from pipeline.windows import folds, rows_of, window_ends
+from study.errors import UserError
 
 
 def make_index(lengths: dict[tuple[str, str], int], invalid: set[int] = frozenset()):
@@ -24,37 +24,20 @@ def make_index(lengths: dict[tuple[str, str], int], invalid: set[int] = frozense
 
 
 @pytest.mark.parametrize("n", [1, 5, 15])
-def test_windows_never_cross_episodes_and_use_last_label(n):
+def test_windows_never_cross_episodes(n):
     idx = make_index({("a1", "e1"): 20, ("a1", "e2"): 7, ("b1", "e1"): 16}, invalid={30})
-    frames = np.arange(len(idx) * 4, dtype=np.uint8).reshape(len(idx), 2, 2) % 251
     ends = window_ends(idx, n)
-    ds = WindowDataset(frames, idx, ends, n)
-    for i in range(len(ds)):
-        rows = ds.rows(i)
+    for end in ends:
+        rows = end + np.arange(-n + 1, 1)
         assert len(set(zip(idx.participant[rows], idx.episode[rows], strict=True))) == 1
         assert (np.diff(idx.frame.to_numpy()[rows]) == 1).all()
         assert idx.valid.to_numpy()[rows].all()
-        x, y = ds[i]
-        assert x.shape == (n, 1, 2, 2)
-        np.testing.assert_array_equal(x[:, 0].numpy(), frames[rows])
-        assert int(y) == idx.label[rows[-1]]
     # brute force: every (episode, end) whose n frames are all valid
     expected = 0
     for _, ep in idx.groupby(["participant", "episode"]):
         valid = ep.valid.to_numpy()
         expected += sum(valid[e - n + 1:e + 1].all() for e in range(n - 1, len(ep)))
     assert len(ends) == expected
-
-
-def test_batch_equals_items():
-    idx = make_index({("a1", "e1"): 12})
-    frames = np.random.default_rng(1).integers(0, 2, (12, 3, 3), dtype=np.uint8)
-    ds = WindowDataset(frames, idx, window_ends(idx, 4), 4)
-    xb, yb = ds.batch(np.arange(len(ds)))
-    for i in range(len(ds)):
-        x, y = ds[i]
-        np.testing.assert_array_equal(xb[i].numpy(), x.numpy())
-        assert yb[i] == y
 
 
 def test_episode_folds_put_each_persons_episodes_on_both_sides():

@@ -44,12 +44,6 @@ def module_file(root: Path, name: str) -> Path | None:
     return None
 
 
-def _module_name(root: Path, path: Path) -> str:
-    rel = path.relative_to(root).with_suffix("")
-    parts = rel.parts[:-1] if rel.name == "__init__" else rel.parts
-    return ".".join(parts)
-
-
 @cache
 def _scan(path: Path) -> tuple[tuple[ast.Import | ast.ImportFrom, ...], frozenset[str]]:
     """A module's import statements and string constants, from one walk of its tree (each

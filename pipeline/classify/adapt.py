@@ -44,8 +44,8 @@ from typing import Any, Final
 import numpy as np
 
 from pipeline.classify.streaming import classify_bank
-from pipeline.errors import UserError
 from pipeline.synth.handbank import BankCrops
+from study.errors import UserError
 from study.jsonio import read_json
 
 FORMAT: Final[str] = "tps-lrcn-teleop/hand-calibration"
@@ -248,7 +248,7 @@ def hand_path(map_path: str | Path) -> Path:
 def save_hand_calibration(path: str | Path, participant: str,
                           calibrations: list[HandCalibration]) -> Path:
     """Write ``<participant>.hand.json``: one calibration per classifier model, atomically."""
-    from pipeline.atomic import write_json
+    from study.atomic import write_json
 
     write_json(Path(path), {"format": FORMAT, "version": VERSION, "participant": participant,
                             "calibrations": [asdict(c) for c in calibrations]})
@@ -388,7 +388,8 @@ def hand_calibration_step(hand_paths: list[Path], maps_dir: Path, pids: list[str
     no classifier model exists yet.
     """
     from pipeline.classify.modelfile import load_model
-    from pipeline.teleop.config import load_config as teleop_config
+    from pipeline.profiles import load_section_config
+    from pipeline.teleop.config import TeleopConfig
 
     by_pid: dict[str, Path] = {}
     from pipeline.episode import open_episode
@@ -406,7 +407,7 @@ def hand_calibration_step(hand_paths: list[Path], maps_dir: Path, pids: list[str
     if not paths:
         print("calibrate: no classifier model (make grid): hand calibration skipped")
         return
-    crop = teleop_config(profile).crop
+    crop = load_section_config(profile, "teleop", TeleopConfig).crop
     models = [(load_model(m), model_info(m), model_reference_fill(m)) for m in paths]
     for m, (_, _, ref) in zip(paths, models, strict=True):
         if ref is None:

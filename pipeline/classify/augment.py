@@ -36,7 +36,7 @@ import cv2
 import numpy as np
 from annotated_types import Interval
 
-from pipeline.errors import UserError
+from study.errors import UserError
 
 Fraction = Annotated[float, Interval(ge=0.0, le=1.0)]
 

@@ -19,8 +19,8 @@ from pipeline.classify.grid import (
 from pipeline.classify.models import paper_columns, weight_count
 from pipeline.classify.search import LOCAL, dask_client
 from pipeline.classify.train import DEVICES
-from pipeline.errors import UserError
 from study import outputs
+from study.errors import UserError
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

@@ -29,8 +29,8 @@ from pipeline.classify.models import (
     Window,
 )
 from pipeline.classify.train import TrainConfig
-from pipeline.errors import UserError
 from pipeline.profiles import Jobs, Label, Seed, partial
+from study.errors import UserError
 
 #: most configurations in one family's grid (the paper's CNN grid has 1,440)
 MAX_GRID_CONFIGS = 20_000

@@ -11,7 +11,7 @@ import os
 from pathlib import Path
 from typing import Any
 
-from pipeline.errors import UserError
+from study.errors import UserError
 
 
 def check_classifier(meta: dict[str, Any], n: int, crop: Any, window: int | None,

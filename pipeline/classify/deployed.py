@@ -39,8 +39,8 @@ from pipeline.classify.modelfile import save_model
 from pipeline.classify.models import ModelConfig, build_model, config_from_dict, weight_count
 from pipeline.classify.records import code_hash
 from pipeline.classify.train import TrainConfig, fit, metrics, predict_proba
-from pipeline.errors import UserError
 from pipeline.profiles import profile_section
+from study.errors import UserError
 
 #: torch threads of each family's deployed training. Two threads train the paper's CNN to
 #: the same weights whatever else loads the machine; for the LRCN they do not (the first
@@ -294,7 +294,7 @@ def deploy_cli_step(profile: str, data: HandsData, models: Path, tables: Path,
 
     recipes: selection -> trained models (``background.BesideTheGrid.recipes``, which may
     have trained them beside the grid); None trains them here."""
-    from pipeline.atomic import write_json
+    from study.atomic import write_json
 
     selected = {f: config_from_dict({k: v for k, v in d.items() if k != "cid"})
                 for f, d in summary["selected"].items() if d}

@@ -210,12 +210,13 @@ def submit_rendering(client: Any, profile: str) -> Callable[[], dict[str, Any] |
 def protocol_settings(profile: str) -> tuple[GeneralisationConfig, Any, int]:
     """(protocol sizes, the teleop configuration whose crop and gripper it uses, the
     ``simulate`` seed whose cohort gives the unseen people) of a profile."""
-    from pipeline.profiles import profile_section
-    from pipeline.teleop.config import load_config as teleop_config
+    from pipeline.profiles import load_section_config, profile_section
+    from pipeline.teleop.config import TeleopConfig
 
     cfg = GeneralisationConfig.from_dict(
         profile_section(profile, "classifier").get("generalisation") or {})
-    return cfg, teleop_config(profile), int(profile_section(profile, "simulate").get("seed", 0))
+    return (cfg, load_section_config(profile, "teleop", TeleopConfig),
+            int(profile_section(profile, "simulate").get("seed", 0)))
 
 
 def evaluate_model(model: Any, sets: dict[str, Any], cfg: GeneralisationConfig,
@@ -275,10 +276,10 @@ def run_generalisation(profile: str, data: Any, models: Path, tables: Path,
 
     sets: the rendered sets (:func:`render_sets` of the profile's protocol), when already
     rendered; None renders them here."""
-    from pipeline.atomic import atomic_path, write_json
     from pipeline.classify.modelfile import load_model, read_meta
     from pipeline.classify.realpalms import read_real_palms, score_real_palms
     from pipeline.profiles import profile_section
+    from study.atomic import atomic_path, write_json
 
     sec = profile_section(profile, "classifier").get("generalisation")
     if sec is None:  # the record and table are declared outputs of the grid: say why empty

@@ -9,7 +9,7 @@ import numpy as np
 
 
 def _save(fig: Any, path: Path) -> None:
-    from pipeline.atomic import atomic_path
+    from study.atomic import atomic_path
 
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_path(path, suffix=".png") as tmp:

@@ -18,8 +18,8 @@ from typing import Any
 from pipeline.classify.config import ClassifierSection  # noqa: F401
 from pipeline.classify.models import CNNConfig, LRCNConfig, ModelConfig, config_from_dict
 from pipeline.classify.train import TrainConfig
-from pipeline.errors import UserError
 from pipeline.profiles import profile_section
+from study.errors import UserError
 
 FAMILIES = ("cnn", "lrcn")
 PROTOCOLS = ("episode", "person")

@@ -22,7 +22,6 @@ import torch
 from safetensors import SafetensorError, safe_open
 from safetensors.torch import load_file, save_file
 
-from pipeline.atomic import atomic_path, write_json
 from pipeline.classify.models import (
     CNN,
     LRCN,
@@ -31,7 +30,8 @@ from pipeline.classify.models import (
     config_from_dict,
     weight_count,
 )
-from pipeline.errors import UserError
+from study.atomic import atomic_path, write_json
+from study.errors import UserError
 from study.jsonio import read_json
 
 FORMAT: Final = "tps-lrcn-teleop/hand-state-classifier"

@@ -32,7 +32,7 @@ import torch
 from annotated_types import Interval, Len
 from torch import nn
 
-from pipeline.errors import UserError
+from study.errors import UserError
 
 #: Side of a hand crop in pixels (paper §5.1).
 CROP: Final = 50

@@ -22,11 +22,11 @@ from typing import Any, Final
 import numpy as np
 import torch
 
-from pipeline.atomic import write_json
 from pipeline.classify.data import HandsData, cell_sets
 from pipeline.classify.models import build_model, config_from_dict, weight_count
 from pipeline.classify.train import TrainConfig, fit, metrics, predict_proba, resolve_device
-from pipeline.errors import UserError
+from study.atomic import write_json
+from study.errors import UserError
 from study.jsonio import read_json
 
 RECORD_VERSION: Final = 1

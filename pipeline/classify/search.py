@@ -21,7 +21,7 @@ from tqdm import tqdm
 from pipeline.classify.data import HandsData
 from pipeline.classify.models import config_from_dict, window_macs
 from pipeline.classify.records import RecordStore, failed_record, run_cell
-from pipeline.errors import UserError
+from study.errors import UserError
 
 INLINE = "inline"  # --scheduler value: run cells in this process, one after another (no Dask)
 LOCAL = "local"  # --scheduler value: start a LocalCluster (default)

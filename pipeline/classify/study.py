@@ -16,7 +16,6 @@ from typing import Any
 
 import pandas as pd
 
-from pipeline.atomic import write_json
 from pipeline.classify.adapt import training_hand_fill
 from pipeline.classify.baseline import baseline_scores
 from pipeline.classify.data import HandsData
@@ -29,7 +28,8 @@ from pipeline.classify.records import RecordStore, code_hash, state_to_torch
 from pipeline.classify.sdk_state import sdk_state_scores
 from pipeline.classify.search import run_specs
 from pipeline.classify.tables import aggregate, rank, seqlen_table, top_table, write_table
-from pipeline.errors import UserError
+from study.atomic import write_json
+from study.errors import UserError
 
 CAPTIONS = {
     "cnn": "Top {k} CNNs of the grid (accuracy %, loss = cross-entropy; {cv})",

@@ -15,9 +15,9 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from pipeline.atomic import atomic_path
 from pipeline.classify.grid import N_FOLDS
 from pipeline.classify.models import config_from_dict, paper_columns, weight_count
+from study.atomic import atomic_path
 
 
 def _suffix(protocol: str) -> str:

@@ -34,7 +34,7 @@ from annotated_types import Interval
 from torch import nn
 
 from pipeline.classify.models import CNN, LRCN
-from pipeline.errors import UserError
+from study.errors import UserError
 
 LR_SCHEDULES = ("constant", "cosine")
 # ranges of the settings (profile schema, pipeline.profiles)

@@ -8,7 +8,7 @@ and writes it with :func:`pipeline.episode.write_episode`, :mod:`cli` is ``pytho
 import``. See docs/episode-format.md, "Bringing your own recordings".
 """
 
-from pipeline.errors import UserError
+from study.errors import UserError
 
 
 class ImportFailure(UserError):

@@ -19,7 +19,6 @@ from typing import Any, Final
 import numpy as np
 
 from pipeline.episode import UNKNOWN
-from pipeline.errors import UserError
 from pipeline.importers import ImportFailure
 from pipeline.importers.joints import (
     K4ABT_NAMES,
@@ -31,6 +30,7 @@ from pipeline.importers.joints import (
     untracked_to_nan,
 )
 from pipeline.kinect import FPS, N_JOINTS
+from study.errors import UserError
 from study.jsonio import read_json
 
 FORMATS: Final[tuple[str, ...]] = ("kinect2-json", "kinect1-json", "ntu-skeleton",

@@ -6,7 +6,7 @@ import warnings
 
 import numpy as np
 
-from pipeline.errors import UserError
+from study.errors import UserError
 
 
 class MappingError(UserError, ValueError):

@@ -19,16 +19,17 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.atomic import atomic_path, write_json
-from pipeline.errors import UserError
 from pipeline.mapping._checks import as_points, check_unisolvent
-from pipeline.mapping.config import MappingConfig, config_from_dict, load_config
+from pipeline.mapping.config import MappingConfig, config_from_dict
 from pipeline.mapping.mapfile import PoseMap, save_map
 from pipeline.mapping.napm import NaiveAffineMap
 from pipeline.mapping.qa import CalibrationQA
 from pipeline.mapping.session import CalibrationSession, read_session
 from pipeline.mapping.tps import ThinPlateSpline, check_kernel
+from pipeline.profiles import load_section_config
 from pipeline.robot.keyposes import DEFAULT_PATH, read_keypose_csv
+from study.atomic import atomic_path, write_json
+from study.errors import UserError
 from study.ids import check_id
 from study.jsonio import read_json
 
@@ -171,7 +172,7 @@ def write_calibration(args: argparse.Namespace, is_hand_prompts: Callable[[Path]
     Returns (the maps written, the exit code, the error to raise once the caller is done
     with the maps: a participant whose last attempt cannot be fitted, else None).
     """
-    cfg = load_config(args.profile)
+    cfg = load_section_config(args.profile, "mapping", MappingConfig)
     over = {k: v for k, v in (("kernel", args.kernel), ("smoothing", args.smoothing))
             if v is not None}
     if over:

@@ -30,19 +30,19 @@ from typing import Any, Final
 
 import numpy as np
 
-from pipeline.atomic import write_json
 from pipeline.cli import add_force_argument
 from pipeline.episode import Episode, EpisodeMeta, write_episode
-from pipeline.errors import UserError
 from pipeline.generated import GENERATED_COMPRESSION
 from pipeline.kinect import JOINT, N_JOINTS
 from pipeline.mapping.arm import mirror_h
-from pipeline.mapping.config import CalibSynthConfig, MappingConfig, load_config
+from pipeline.mapping.config import CalibSynthConfig, MappingConfig
 from pipeline.mapping.session import N_KEYPOSES, STRETCH_PROMPT
-from pipeline.profiles import profile_section
+from pipeline.profiles import load_section_config, profile_section
 from pipeline.robot.keyposes import default_robot_keyposes, read_keypose_csv
 from pipeline.synth.handbank import render_window, room_planes
 from study import outputs
+from study.atomic import write_json
+from study.errors import UserError
 
 GENERATOR: Final[str] = "pipeline.mapping.calibsynth/1"
 MANIFEST: Final[str] = "manifest.json"
@@ -388,7 +388,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     outputs.claim_dir(args.out, "pipeline calibration-synth", force=args.force,
                       own=("*.mcap", MANIFEST))
-    cfg = load_config(args.profile)
+    cfg = load_section_config(args.profile, "mapping", MappingConfig)
     synth = profile_section(args.profile, "synth")
     n = args.people if args.people is not None else int(synth.get("n_people", 7))
     seed = args.seed if args.seed is not None else int(synth.get("seed", 0))

@@ -26,15 +26,16 @@ from typing import Any, Final
 import numpy as np
 from scipy.spatial import ConvexHull, Delaunay
 
-from pipeline.atomic import atomic_path, write_json
 from pipeline.cli import add_force_argument
-from pipeline.errors import UserError
 from pipeline.mapping.arm import mirror_h
-from pipeline.mapping.config import CompareConfig, MappingConfig, load_config
+from pipeline.mapping.config import CompareConfig, MappingConfig
 from pipeline.mapping.mapfile import PoseMap, load_map
 from pipeline.mapping.qa import hull_samples
+from pipeline.profiles import load_section_config
 from pipeline.robot.workspace import RobotWorkspace
 from study import outputs
+from study.atomic import atomic_path, write_json
+from study.errors import UserError
 
 METHODS: Final[tuple[str, ...]] = ("NA-PM", "TPS-PM")
 COLUMNS: Final[tuple[str, ...]] = (
@@ -226,7 +227,7 @@ def run(args: argparse.Namespace) -> int:
     if args.figure is not None:
         outputs.claim_file(args.figure, "pipeline mapping-compare", force=args.force,
                            inputs=args.maps, flag="--figure")
-    cfg = load_config(args.profile)
+    cfg = load_section_config(args.profile, "mapping", MappingConfig)
     paths: list[Path] = []
     for p in args.maps:
         # a maps folder also holds index.json and each user's hand calibration <id>.hand.json

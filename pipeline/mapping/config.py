@@ -8,8 +8,8 @@ from typing import Annotated, Any, Literal
 
 from annotated_types import Interval, Len
 
-from pipeline.errors import UserError
-from pipeline.profiles import Label, Probability, Seed, build_config, profile_section
+from pipeline.profiles import Label, Probability, Seed, build_config
+from study.errors import UserError
 
 # ranges of the settings, checked when read from a profile (pipeline.profiles)
 Seconds = Annotated[float, Interval(ge=0.0, le=600.0)]
@@ -140,8 +140,3 @@ class MappingConfig:
 def config_from_dict(data: dict[str, Any], where: str = "mapping") -> MappingConfig:
     """A :class:`MappingConfig` from a (partial) dict; absent settings keep their defaults."""
     return build_config(MappingConfig, data, where)
-
-
-def load_config(profile: str) -> MappingConfig:
-    """The ``mapping`` section of a profile as a :class:`MappingConfig`."""
-    return config_from_dict(profile_section(profile, "mapping"), f"profile {profile}: mapping")

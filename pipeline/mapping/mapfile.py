@@ -16,11 +16,11 @@ from typing import Any, Final
 
 import numpy as np
 
-from pipeline.atomic import write_json
-from pipeline.errors import UserError
 from pipeline.mapping.arm import arm_vector
 from pipeline.mapping.napm import NaiveAffineMap
 from pipeline.mapping.tps import ThinPlateSpline
+from study.atomic import write_json
+from study.errors import UserError
 from study.ids import check_id
 from study.jsonio import read_json
 

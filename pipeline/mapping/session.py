@@ -17,10 +17,10 @@ from typing import TYPE_CHECKING, Any, Final
 
 import numpy as np
 
-from pipeline.errors import UserError
 from pipeline.mapping.arm import arm_vector, tracked
 from pipeline.mapping.config import MappingConfig
 from pipeline.mapping.napm import stretch_arm_length
+from study.errors import UserError
 
 if TYPE_CHECKING:  # the MCAP reader is imported by read_session only: the QA and the maps
     from pipeline.episode import Episode  # that use Hold need no episode I/O

@@ -27,12 +27,12 @@ import types
 import typing
 from importlib import resources
 from pathlib import Path
-from typing import Annotated, Any, Final
+from typing import Annotated, Any, Final, TypeVar
 
 from annotated_types import Interval, Len
 from typing_extensions import TypedDict
 
-from pipeline.errors import UserError
+from study.errors import UserError
 from study.jsonio import read_json
 
 PROFILE_NAMES = ("quick", "paper")
@@ -123,6 +123,16 @@ def profile_section(name: str, section: str) -> dict[str, Any]:
         raise UserError(f"profile {name!r} has no section {section!r}")
     build_config(section_schema(section), data[section], f"profile {_label(name)}: {section}")
     return dict(data[section])
+
+
+_Config = TypeVar("_Config")
+
+
+def load_section_config(name: str, section: str, cls: type[_Config]) -> _Config:
+    """Section ``section`` of profile ``name`` (:func:`profile_section`) as the frozen
+    configuration dataclass ``cls``, e.g. ``load_section_config(profile, "teleop",
+    TeleopConfig)``; absent settings keep their defaults (:func:`build_config`)."""
+    return build_config(cls, profile_section(name, section), f"profile {name}: {section}")
 
 
 def check_profile(name: str) -> dict[str, Any]:

@@ -13,7 +13,7 @@ from typing import Final
 
 import numpy as np
 
-from pipeline.errors import UserError
+from study.errors import UserError
 
 DEFAULT_PATH: Final[Path] = Path(str(resources.files("pipeline.robot") / "data"
                                      / "robot_keyposes.csv"))

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass
-from functools import cached_property
 from importlib import resources
 from pathlib import Path
 from typing import Final
@@ -198,11 +197,6 @@ class VP6242:
             Q = Q[self.within_limits(Q)]
             out.append(self.fk_positions(Q[: n - sum(len(o) for o in out)]))
         return np.vstack(out)[:n]
-
-    @cached_property
-    def max_reach(self) -> float:
-        """Largest wrist-centre distance from joint 2 (metres)."""
-        return self.geometry.upper + self.geometry.fore
 
 
 _ROBOT: VP6242 | None = None

@@ -21,8 +21,8 @@ from typing import Final
 import numpy as np
 from scipy.spatial import Delaunay, cKDTree
 
-from pipeline.errors import UserError
 from pipeline.robot.kinematics import VP6242, default_robot
+from study.errors import UserError
 
 SHAPES: Final[tuple[str, ...]] = ("loft", "hull")
 _BISECT_STEPS: Final[int] = 24

@@ -12,10 +12,10 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.atomic import write_json
 from pipeline.cli import add_force_argument
-from pipeline.errors import UserError
 from study import outputs
+from study.atomic import write_json
+from study.errors import UserError
 
 DEFAULT_OUT = Path("dataset/derived/simulated")
 DEFAULT_REPORTS = Path("reports/simulation")
@@ -78,9 +78,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _config(args: argparse.Namespace) -> Any:
-    from pipeline.simulate.config import load_config
+    from pipeline.profiles import load_section_config
+    from pipeline.simulate.config import SimulateConfig
 
-    cfg = load_config(args.profile)
+    cfg = load_section_config(args.profile, "simulate", SimulateConfig)
     changes: dict[str, Any] = {}
     if args.seed is not None:
         changes["seed"] = args.seed
@@ -101,12 +102,13 @@ def _resources(args: argparse.Namespace, cfg: Any) -> Any:
     scene = load_scene(args.scene)
     clf = None
     if cfg.hand_source == "classifier":
-        from pipeline.teleop.config import load_config as teleop_config
+        from pipeline.profiles import load_section_config
+        from pipeline.teleop.config import TeleopConfig
 
         clf = str(args.classifier or default_classifier())
         # refuse a missing model before any work starts; the hand crops are cut as the
         # teleop loop cuts them, so the model must fit that
-        tcfg = teleop_config(args.profile)
+        tcfg = load_section_config(args.profile, "teleop", TeleopConfig)
         load_classifier(clf, tcfg.crop, tcfg.window)
     return Resources(scene, cfg, args.profile, clf)
 
@@ -191,6 +193,7 @@ def _trial(args: argparse.Namespace) -> int:
             outputs.claim_file(path, "pipeline simulate trial", force=args.force,
                                inputs=inputs, flag=flag)
     from pipeline.mapping.mapfile import load_map
+    from pipeline.profiles import load_section_config
     from pipeline.simulate.cohort import (
         _hand_calibration,
         _model,
@@ -208,7 +211,7 @@ def _trial(args: argparse.Namespace) -> int:
     from pipeline.simulate.participant import sample_participants
     from pipeline.simulate.tasks import get_task
     from pipeline.simulate.trial import AttemptRunner
-    from pipeline.teleop.config import load_config as teleop_config
+    from pipeline.teleop.config import TeleopConfig
     from study.vocabulary import mapping_name
 
     task = get_task(args.task)
@@ -224,7 +227,7 @@ def _trial(args: argparse.Namespace) -> int:
     pm = load_map(args.map) if args.map is not None else calibrate(sp, args.profile)[0]
     ws, clamp = _workspace(args.profile)
     mapping = from_pose_map(pm, mapping_arg, sp, ws, clamp)
-    tcfg = teleop_config(args.profile)
+    tcfg = load_section_config(args.profile, "teleop", TeleopConfig)
     rng = attempt_rng(cfg, sp, MAPPINGS.index(mapping_arg), task.number, args.attempt)
     hand_cal = None
     if cfg.hand_source == "classifier":

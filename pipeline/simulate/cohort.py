@@ -35,8 +35,6 @@ from typing import Any, Final
 import numpy as np
 import pandas as pd
 
-from pipeline.atomic import atomic_dir, write_json
-from pipeline.errors import UserError
 from pipeline.simulate.config import COHORT_FILE, SimulateConfig
 from pipeline.simulate.gripper import (
     IdealHandState,
@@ -50,6 +48,8 @@ from pipeline.simulate.participant import SimParticipant, sample_participants
 from pipeline.simulate.scene import Scene
 from pipeline.simulate.tasks import MAX_ATTEMPTS, TASKS
 from pipeline.simulate.trial import AttemptResult, AttemptRunner, next_caution
+from study.atomic import atomic_dir, write_json
+from study.errors import UserError
 
 SIMULATOR: Final[str] = "pipeline.simulate/1"
 POOL_DIR: Final[str] = "pool"  # more participants for the power analysis (simulate pool)
@@ -73,12 +73,13 @@ class Resources:
 
 def _workspace(profile: str) -> tuple[Any, Any]:
     if "workspace" not in _CACHE:
-        from pipeline.mapping.config import load_config
+        from pipeline.mapping.config import MappingConfig
+        from pipeline.profiles import load_section_config
         from pipeline.robot.keyposes import default_robot_keyposes
         from pipeline.teleop.components import robot_workspace
         from pipeline.teleop.workspace import GridClamp
 
-        mcfg = load_config(profile)
+        mcfg = load_section_config(profile, "mapping", MappingConfig)
         ws = robot_workspace(default_robot_keyposes(), mcfg.workspace_shape,
                              mcfg.workspace_spacing_m)
         _CACHE["workspace"] = (ws, GridClamp(ws))
@@ -102,11 +103,12 @@ def calibrate(sp: SimParticipant, profile: str) -> tuple[Any, list[dict[str, Any
     """
     from pipeline.mapping.calibrate import calibrate_participant
     from pipeline.mapping.calibsynth import generate_session, plan_attempts
-    from pipeline.mapping.config import load_config
+    from pipeline.mapping.config import MappingConfig
     from pipeline.mapping.session import holds_from_episode
+    from pipeline.profiles import load_section_config
     from pipeline.robot.keyposes import default_robot_keyposes
 
-    mcfg = load_config(profile)
+    mcfg = load_section_config(profile, "mapping", MappingConfig)
     plan = plan_attempts(sp.person, mcfg.synth)
     sessions = [holds_from_episode(generate_session(sp.person, a, mcfg)[0], mcfg,
                                    f"{sp.pid} attempt {a['attempt']}") for a in plan]
@@ -170,9 +172,11 @@ def _hand_calibration(sp: SimParticipant, res: Resources, tcfg: Any) -> tuple[An
     )
     from pipeline.kinect import FPS
     from pipeline.mapping.calibsynth import crop_windows, hand_prompt_windows
-    from pipeline.mapping.config import load_config
+    from pipeline.mapping.config import MappingConfig
+    from pipeline.profiles import load_section_config
 
-    windows, prompt = hand_prompt_windows(sp, load_config(res.mapping_profile))
+    windows, prompt = hand_prompt_windows(
+        sp, load_section_config(res.mapping_profile, "mapping", MappingConfig))
 
     def crops_at(scale: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         return (*crop_windows(windows, scaled_crop(tcfg.crop, scale)), prompt)
@@ -206,12 +210,13 @@ def run_participant(index: int, sp: SimParticipant, res: Resources,
 
     keep: (task, mapping) whose first attempt's full result is returned under ``"kept"``.
     """
-    from pipeline.teleop.config import load_config as teleop_config
+    from pipeline.profiles import load_section_config
+    from pipeline.teleop.config import TeleopConfig
 
     cfg, scene = res.cfg, res.scene
     pm, verdicts = participant_calibration(sp, res)
     ws, clamp = _workspace(res.mapping_profile)
-    tcfg = teleop_config(res.mapping_profile)
+    tcfg = load_section_config(res.mapping_profile, "teleop", TeleopConfig)
     maps = {name: from_pose_map(pm, name, sp, ws, clamp) for name in MAPPINGS}
     bank_stats: dict[str, Any] = {}
     if cfg.hand_source == "classifier":

@@ -9,11 +9,11 @@ from typing import Annotated, Any, Final, Literal
 
 from annotated_types import Interval, Len
 
-from pipeline.errors import UserError
-from pipeline.profiles import Jobs, Seed, build_config, profile_section
+from pipeline.profiles import Jobs, Seed, build_config
 from pipeline.simulate.likert import LikertConfig
 from pipeline.simulate.trial import TrialConfig
 from pipeline.simulate.world import PhysicsConfig
+from study.errors import UserError
 from study.jsonio import read_json_object
 
 # the values of one axis of the fit's grid (multipliers, log-SDs), a profile setting
@@ -106,11 +106,6 @@ class SimulateConfig:
 def config_from_dict(data: dict[str, Any], where: str = "simulate") -> SimulateConfig:
     """A :class:`SimulateConfig` from a (partial) dict; absent settings keep their defaults."""
     return build_config(SimulateConfig, data, where)
-
-
-def load_config(profile: str) -> SimulateConfig:
-    """The ``simulate`` section of a profile."""
-    return config_from_dict(profile_section(profile, "simulate"), f"profile {profile}: simulate")
 
 
 #: the cohort run's record, written last by ``simulate cohort`` (pipeline.simulate.cohort)

@@ -60,8 +60,8 @@ from typing import Any, Final
 import numpy as np
 import pandas as pd
 
-from pipeline.errors import UserError
 from pipeline.simulate.config import FitConfig, SimulateConfig
+from study.errors import UserError
 
 COHORT_N: Final[int] = 5  # the paper's participants
 ATM: Final[dict[int, int]] = {1: 4, 2: 12, 3: 8, 4: 8, 5: 8}  # paper §7.2
@@ -183,19 +183,20 @@ def _session(args: tuple[Any, Any, dict[str, float], str, SimulateConfig, Any, s
     """One participant's session of ``mapping`` at θ: per task duration (NaN: 3 failures),
     failed attempts."""
     from pipeline.mapping.mapfile import map_from_dict
+    from pipeline.profiles import load_section_config
     from pipeline.simulate.cohort import _workspace, attempt_rng, plan_factor
     from pipeline.simulate.gripper import IdealHandState, closure_shift
     from pipeline.simulate.maps import MAPPINGS, from_pose_map
     from pipeline.simulate.tasks import MAX_ATTEMPTS, TASKS
     from pipeline.simulate.trial import AttemptRunner, next_caution
-    from pipeline.teleop.config import load_config as teleop_config
+    from pipeline.teleop.config import TeleopConfig
 
     sp, pm_doc, theta, mapping, cfg, scene, profile = args
     pm = map_from_dict(pm_doc, sp.pid)
     ws, clamp = _workspace(profile)
     spt = scale_traits(sp, theta)
     m = from_pose_map(pm, mapping, spt, ws, clamp)
-    tcfg = teleop_config(profile)
+    tcfg = load_section_config(profile, "teleop", TeleopConfig)
     trial = dataclasses.replace(cfg.trial, keep_log=False)
     practice, dur, fails = cfg.playground_s, [], []
     for done, (number, task) in enumerate(TASKS.items()):
@@ -456,7 +457,7 @@ def figure(doc: dict[str, Any], path: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from pipeline.atomic import atomic_path
+    from study.atomic import atomic_path
 
     fig, axes = plt.subplots(1, 2, figsize=(9, 3.4), sharey=True)
     for ax, key in zip(axes, ("tps_from_na", "na_from_tps"), strict=True):
@@ -487,7 +488,7 @@ def figure(doc: dict[str, Any], path: Path) -> Path:
 
 def write_fit(doc: dict[str, Any], out: Path) -> list[Path]:
     """fit.json, fit.csv (the table) and fit.png (the figure) under ``out``."""
-    from pipeline.atomic import atomic_path, write_json
+    from study.atomic import atomic_path, write_json
 
     out.mkdir(parents=True, exist_ok=True)
     write_json(out / "fit.json", doc)

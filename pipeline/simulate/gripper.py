@@ -28,7 +28,6 @@ from typing import Protocol
 
 import numpy as np
 
-from pipeline.errors import UserError
 from pipeline.kinect import FPS
 from pipeline.synth.handbank import (
     CLOSED,
@@ -38,6 +37,7 @@ from pipeline.synth.handbank import (
     render_bank,
     smoothstep_closure,
 )
+from study.errors import UserError
 
 
 class HandStateSource(Protocol):
@@ -106,7 +106,7 @@ class HandBank:
                 "hold_flips_per_s": float(flips / max(hold.sum() / FPS, 1e-9))}
 
     def save(self, path: Path) -> None:
-        from pipeline.atomic import atomic_path
+        from study.atomic import atomic_path
 
         with atomic_path(path, suffix=".npz") as tmp:
             with open(tmp, "wb") as fh:

@@ -13,10 +13,10 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.errors import UserError
 from pipeline.simulate.motor import affine_gain
 from pipeline.simulate.participant import SimParticipant
 from pipeline.simulate.trial import MappingInUse
+from study.errors import UserError
 from study.vocabulary import MAPPINGS, TPS_PM, mapping_name
 
 __all__ = ["MAPPINGS", "from_pose_map", "mapping_in_use"]

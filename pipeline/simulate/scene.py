@@ -12,7 +12,7 @@ The platform (a truncated cone, 10 cm open bottom, 7.5 cm closed top, 12 cm high
 its bottom in task 5; upside down it is the hoop of task 3 (standing on its 7.5 cm end with
 the 10 cm opening up).
 
-A scene is refused (:class:`~pipeline.errors.UserError`) when regions overlap, a region or
+A scene is refused (:class:`~study.errors.UserError`) when regions overlap, a region or
 the platform leaves the workspace area, or a target the tasks need (a cube in each region,
 on a cube, on the platform, above the hoop, the home position) is not reachable by the
 robot with the gripper pointing down inside the keypose workspace.
@@ -28,7 +28,7 @@ from typing import Any, Final, Protocol
 
 import numpy as np
 
-from pipeline.errors import UserError
+from study.errors import UserError
 
 FORMAT: Final[str] = "tps-lrcn-teleop/task-scene"
 VERSION: Final[int] = 1

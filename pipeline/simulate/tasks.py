@@ -22,9 +22,9 @@ from typing import Final
 
 import numpy as np
 
-from pipeline.errors import UserError
 from pipeline.simulate.scene import RELEASE_LIFT_M, Scene
 from pipeline.simulate.world import NOT_ON_TARGET, World
+from study.errors import UserError
 
 MAX_ATTEMPTS: Final[int] = 3  # paper Table 4: "a maximum of 3 trials"
 

@@ -12,15 +12,15 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.atomic import write_json
 from pipeline.cli import add_force_argument
 from pipeline.episode import write_episode
-from pipeline.errors import UserError
 from pipeline.generated import GENERATED_COMPRESSION, previous_files, remove_stale
 from pipeline.profiles import profile_section
 from pipeline.synth.episodes import GENERATOR, SynthConfig, generate_episode
 from pipeline.synth.people import Person, sample_people
 from study import outputs
+from study.atomic import write_json
+from study.errors import UserError
 
 MANIFEST = "manifest.json"
 

@@ -18,10 +18,10 @@ from typing import Annotated, Any, Final
 import numpy as np
 from annotated_types import Interval, Len
 
-from pipeline.errors import UserError
 from pipeline.profiles import Probability
 from pipeline.synth.body import HandShape
 from pipeline.synth.people import Person
+from study.errors import UserError
 
 Distance = Annotated[float, Interval(ge=0.2, le=10.0)]  # metres from the camera
 Degrees = Annotated[float, Interval(ge=0.0, le=180.0)]

@@ -10,7 +10,7 @@ Public API (see docs/teleop.md)::
         result = run_loop(source, loop, [bag])
 """
 
-from pipeline.teleop.config import TeleopConfig, load_config
+from pipeline.teleop.config import TeleopConfig
 from pipeline.teleop.filters import GripperConfig, GripperDebouncer, OneEuroConfig, OneEuroFilter
 from pipeline.teleop.loop import LoopResult, Step, TeleopLoop, run_loop
 from pipeline.teleop.output import TeleopBagWriter, read_teleop_bag
@@ -20,4 +20,4 @@ from pipeline.teleop.sources import FrameListSource, FrameSource, ReplaySource, 
 __all__ = ["Flag", "FrameListSource", "FrameSource", "GripperConfig", "GripperDebouncer",
            "LoopResult", "OneEuroConfig", "OneEuroFilter", "ReplaySource", "SafetyConfig",
            "SafetyGate", "SourceStopped", "Step", "TeleopBagWriter", "TeleopConfig",
-           "TeleopLoop", "load_config", "read_teleop_bag", "run_loop"]
+           "TeleopLoop", "read_teleop_bag", "run_loop"]

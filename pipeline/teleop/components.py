@@ -15,10 +15,10 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.errors import UserError
 from pipeline.teleop.config import TeleopConfig
 from pipeline.teleop.control import ArmMapping
 from pipeline.teleop.workspace import GridClamp
+from study.errors import UserError
 from study.vocabulary import TPS_PM, mapping_name
 
 
@@ -54,8 +54,9 @@ def load_mapping(path: str | os.PathLike[str], which: str, force: bool = False,
     one bounded by the map's robot keyposes, of the shape stored with the map (else the
     profile's ``mapping.workspace_shape``) and the profile's grid step.
     """
-    from pipeline.mapping.config import load_config
+    from pipeline.mapping.config import MappingConfig
     from pipeline.mapping.mapfile import load_map
+    from pipeline.profiles import load_section_config
 
     which = mapping_name(which)
     path = Path(path)
@@ -67,7 +68,7 @@ def load_mapping(path: str | os.PathLike[str], which: str, force: bool = False,
         raise UserError(f"{path}: calibration QA rejected this map ({why}); expected an "
                         "accepted map: recalibrate, or pass --force-map to drive with it anyway")
     mapping: ArmMapping = pm if which == TPS_PM else pm.napm_map()
-    mcfg = load_config(profile)
+    mcfg = load_section_config(profile, "mapping", MappingConfig)
     shape = str(pm.extra.get("workspace_shape", mcfg.workspace_shape))  # as the map was fitted
     ws = robot_workspace(pm.robot_keyposes, shape, mcfg.workspace_spacing_m)
     return LoadedMap(mapping, GridClamp(ws), pm.participant, pm.hand_joint, pm.qa_accepted,

@@ -8,12 +8,12 @@ from typing import Annotated, Any
 
 from annotated_types import Interval, Len
 
-from pipeline.errors import UserError
 from pipeline.hands import CropConfig
-from pipeline.profiles import build_config, profile_section
+from pipeline.profiles import build_config, load_section_config
 from pipeline.teleop.control import ControlConfig
 from pipeline.teleop.filters import GripperConfig, OneEuroConfig
 from pipeline.teleop.safety import SafetyConfig
+from study.errors import UserError
 from study.vocabulary import TPS_PM, mapping_name
 
 #: a classifier window in frames: the bound of pipeline.classify.models.MAX_WINDOW, written
@@ -62,5 +62,8 @@ def config_from_dict(data: dict[str, Any], where: str = "teleop") -> TeleopConfi
 
 
 def load_config(profile: str) -> TeleopConfig:
-    """The ``teleop`` section of a profile as a :class:`TeleopConfig`."""
-    return config_from_dict(profile_section(profile, "teleop"), f"profile {profile}: teleop")
+    """The ``teleop`` section of a profile as a :class:`TeleopConfig`.
+
+    Deprecated: call ``load_section_config(profile, "teleop", TeleopConfig)``
+    (:mod:`pipeline.profiles`). Kept only while pipeline/teleop/cli.py imports it."""
+    return load_section_config(profile, "teleop", TeleopConfig)

@@ -25,7 +25,7 @@ from typing import Annotated, Final
 
 from annotated_types import Interval
 
-from pipeline.errors import UserError
+from study.errors import UserError
 
 _TWO_PI: Final[float] = 2.0 * math.pi
 

@@ -31,8 +31,8 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
 from pipeline import rosmsg
-from pipeline.errors import UserError
 from pipeline.teleop.loop import Step
+from study.errors import UserError
 
 FORMAT: Final[str] = "tps-lrcn-teleop/teleop-output"
 FORMAT_VERSION: Final[str] = "1.0"
@@ -99,7 +99,7 @@ class TeleopBagWriter:
         self.n_written = 0
 
     def __enter__(self) -> TeleopBagWriter:
-        from pipeline.atomic import atomic_path
+        from study.atomic import atomic_path
 
         tmp = self._stack.enter_context(atomic_path(self.path, suffix=".mcap"))
         self._fh = self._stack.enter_context(open(tmp, "wb"))

@@ -26,7 +26,7 @@ from typing import Annotated, Protocol
 import numpy as np
 from annotated_types import Interval
 
-from pipeline.errors import UserError
+from study.errors import UserError
 
 
 class Flag(IntFlag):

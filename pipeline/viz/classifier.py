@@ -15,8 +15,8 @@ from pipeline.classify.data import load_hands
 from pipeline.classify.modelfile import load_model
 from pipeline.classify.streaming import predict_episode
 from pipeline.cli import add_force_argument
-from pipeline.errors import UserError
 from study import outputs
+from study.errors import UserError
 
 APP_ID: Final[str] = "tps_lrcn_teleop"
 

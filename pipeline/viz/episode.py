@@ -12,10 +12,10 @@ import rerun.blueprint as rrb
 
 from pipeline.cli import add_force_argument
 from pipeline.episode import UNKNOWN, open_episode
-from pipeline.errors import UserError
 from pipeline.hands import CropConfig, crop_hand
 from pipeline.kinect import BONES, JOINT
 from study import outputs
+from study.errors import UserError
 
 APP_ID: Final[str] = "tps_lrcn_teleop"
 

@@ -11,7 +11,7 @@ from pipeline.simulate.tasks import TASKS, initial_cubes
 
 
 def check_physics_scene(scene: Scene, urdf: str | Path | None = None) -> None:
-    """Build each task's start state (raises :class:`~pipeline.errors.UserError` on a URDF
+    """Build each task's start state (raises :class:`~study.errors.UserError` on a URDF
     without the VP6242's joints, objects interpenetrating at the start, or a platform the
     gripper cannot reach pointing down)."""
     for task in TASKS.values():

@@ -21,11 +21,11 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.errors import UserError
 from pipeline.robot.kinematics import JOINT_NAMES, URDF_PATH
 from pipeline.simulate.physics.config import MujocoConfig
 from pipeline.simulate.physics.gripper_2f85 import gripper_xml
 from pipeline.simulate.scene import Scene
+from study.errors import UserError
 
 #: approximate link masses (kg) and capsule radii (m), link1..link6
 LINK_MASS: tuple[float, ...] = (1.6, 1.3, 0.8, 0.6, 0.3, 0.1)

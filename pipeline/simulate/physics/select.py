@@ -11,10 +11,10 @@ from typing import Any, Final
 
 import numpy as np
 
-from pipeline.errors import UserError
 from pipeline.simulate.physics.config import MujocoConfig
 from pipeline.simulate.scene import Scene
 from pipeline.simulate.world import PhysicsConfig
+from study.errors import UserError
 
 WORLDS: Final[tuple[str, ...]] = ("physics", "rules")
 

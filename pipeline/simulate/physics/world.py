@@ -33,7 +33,6 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from pipeline.errors import UserError
 from pipeline.robot.kinematics import URDF_PATH, VP6242, default_robot
 from pipeline.simulate.physics.config import MujocoConfig
 from pipeline.simulate.physics.gripper_2f85 import HALF_STROKE, PADS
@@ -47,6 +46,7 @@ from pipeline.simulate.world import (
     Event,
     WorldQueries,
 )
+from study.errors import UserError
 
 _GRIPPER_GEOMS = ("gripper_body", "pad_left", "pad_right", "link_left", "link_right")
 
