@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import ast
 import importlib
+import importlib.util
 import signal
 import sys
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import NoReturn
 
 from study import outputs
@@ -26,8 +29,8 @@ def run_commands(prog: str, description: str, commands: dict[str, str],
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     wanted = argv[0] if argv and not argv[0].startswith("-") else None
     for name, module_path in commands.items():
-        if wanted is not None and name != wanted:
-            sub.add_parser(name, help=f"(see {prog} {name} --help)")
+        if name != wanted:  # listed by its docstring, read without importing the module
+            sub.add_parser(name, help=summary_line(module_path))
             continue
         module = importlib.import_module(module_path)
         doc = (module.__doc__ or "").strip().splitlines()
@@ -39,6 +42,21 @@ def run_commands(prog: str, description: str, commands: dict[str, str],
         parser.print_help()
         return EXIT_USER_ERROR
     return guarded(args._run, args)
+
+
+def summary_line(module_path: str) -> str | None:
+    """The first line of a module's docstring, from its source (the module is not imported:
+    ``--help`` and the other commands do not pay for torch or rerun)."""
+    top, _, rest = module_path.partition(".")
+    spec = importlib.util.find_spec(top)  # a top-level package: importing a sub-package's
+    if spec is None or spec.origin is None:  # spec would run its parents' __init__
+        return None
+    base = Path(spec.origin).parent.joinpath(*rest.split(".")) if rest else Path(spec.origin)
+    source = base / "__init__.py" if base.is_dir() else base.with_suffix(".py")
+    if not source.is_file():
+        return None
+    doc = ast.get_docstring(ast.parse(source.read_text(encoding="utf-8")))
+    return doc.strip().splitlines()[0] if doc else None
 
 
 class OneLineParser(argparse.ArgumentParser):

@@ -1,0 +1,42 @@
+"""``--help`` of the two entry points lists every command without importing any of them."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+
+PROBE = """
+import contextlib, io, sys
+import {entry} as entry
+with contextlib.redirect_stdout(io.StringIO()) as out, contextlib.suppress(SystemExit):
+    from pipeline.cli import run_commands
+    run_commands("prog", "", entry.COMMANDS, ["--help"])
+loaded = sorted(m for m in entry.COMMANDS.values() if m in sys.modules)
+heavy = sorted(m for m in ("torch", "rerun", "mujoco", "dask") if m in sys.modules)
+missing = [name for name in entry.COMMANDS if name not in out.getvalue()]
+print(loaded, heavy, missing)
+"""
+
+
+@pytest.mark.parametrize("entry", ["pipeline.__main__", "analysis.__main__"])
+def test_help_imports_no_command_module(entry):
+    r = subprocess.run([sys.executable, "-c", PROBE.format(entry=entry)], cwd=REPO,
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "[] [] []"
+
+
+def test_help_lines_are_the_modules_docstrings():
+    import importlib
+
+    from pipeline.__main__ import COMMANDS
+    from pipeline.cli import summary_line
+
+    for module in COMMANDS.values():
+        doc = (importlib.import_module(module).__doc__ or "").strip().splitlines()
+        assert summary_line(module) == (doc[0] if doc else None)
