@@ -80,7 +80,8 @@ STAGES := SYNTH=$(ENTRY),pipeline.synth.cli INGEST=$(ENTRY),pipeline.ingest \
   BENCH_INGEST=bench/ingest.py BENCH_CLASSIFIER=bench/classifier.py BENCH_TPS=bench/tps.py \
   BENCH_TELEOP=bench/teleop.py BENCH_IMPORT=bench/import.py BENCH_SIMULATE=bench/simulate.py \
   BENCH_PERCEPTION=bench/perception.py BENCH_HAND_ADAPT=bench/hand_adapt.py \
-  BENCH_CV_CEILING=bench/cv_ceiling.py BENCH_ADVERSARIAL=bench/adversarial.py
+  BENCH_CV_CEILING=bench/cv_ceiling.py BENCH_ADVERSARIAL=bench/adversarial.py \
+  BENCH_LIVE=bench/live.py
 PROJECT_PY := $(shell find $(wildcard pipeline analysis study bench notebooks) -name '[!.]*.py' \
   -not -path '*/__pycache__/*' -not -path '*/.*')
 # A dry run or a question (make -n, make -q) writes nothing, and Make would remake an included
@@ -120,6 +121,7 @@ TEST_UNSET := EPISODES EPISODES_ARG CALIBRATION_ARG PROFILE SEED ID FROM REPLACE
 # Two workers (pytest-xdist), whole modules per worker so module fixtures are built once
 # (606 s in one process -> 462-479 s on 2 cores, measured).
 test: $(INSTALLED) ## Install and run the test suite
+	$(VENV)/bin/lint-imports
 	env $(addprefix -u ,$(TEST_UNSET)) $(PY) -m pytest -n 2 --dist loadscope
 
 # Hostile input replayed against every command (a scratch project and a scratch copy of the
@@ -128,6 +130,12 @@ bench/results/adversarial.json: $(BENCH_ADVERSARIAL_SRC) tests/_fixtures_import.
     tests/_fixtures_data.py | $(INSTALLED)
 	$(PY) bench/adversarial.py --out $@
 BENCH_TARGETS += bench/results/adversarial.json
+
+# The live loop over Cyclone DDS on 127.0.0.1: a publisher process at 30 Hz (512 x 424 depth)
+# and teleop --live, 60 s, then the same episode replayed (docs/teleop.md, Running live).
+bench/results/live.json: $(BENCH_LIVE_SRC) tests/_fixtures_teleop.py | $(INSTALLED)
+	$(PY) bench/live.py --out $@
+BENCH_TARGETS += bench/results/live.json
 
 bench: $(INSTALLED) $(BENCH_TARGETS) ## Run the benchmarks (figures in bench/results/*.json)
 

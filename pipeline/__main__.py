@@ -19,6 +19,7 @@ COMMANDS: dict[str, str] = {
     "mapping-compare": "pipeline.mapping.compare",
     "teleop": "pipeline.teleop.cli",
     "simulate": "pipeline.simulate.cli",
+    "play": "pipeline.live.play",
 }
 
 

@@ -44,6 +44,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     src.add_argument("--replay", type=Path, nargs="+", metavar="EPISODE.mcap",
                      help="replay a recorded 'hands' episode; with --maps, several may be "
                           "given and the first whose participant has a map is replayed")
+    src.add_argument("--live", action="store_true",
+                     help="subscribe to a ROS 2 graph over DDS (depth, camera info, body; "
+                          "docs/teleop.md, Running live)")
     maps = p.add_mutually_exclusive_group(required=True)
     maps.add_argument("--map", type=Path, metavar="MAP.json",
                       help="participant's map file (python -m pipeline calibrate)")
@@ -73,6 +76,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--device", choices=("auto", "cpu", "cuda", "mps"), default="auto",
                    help="where the classifier runs: auto (CUDA when torch sees it), cpu, cuda, "
                         "mps")
+    from pipeline.live.cli import add_live_arguments
+
+    add_live_arguments(p)
 
 
 def _participant(episode: Path) -> str:
@@ -170,8 +176,12 @@ def choose_replay(episodes: list[Path], listed: dict[str, Any] | None) -> Path |
     return None
 
 
-def open_source(args: argparse.Namespace, episode: Path) -> FrameSource:
-    """The frame source the arguments ask for (a live driver would be chosen here)."""
+def open_source(args: argparse.Namespace, episode: Path | None) -> FrameSource:
+    """The frame source the arguments ask for."""
+    if getattr(args, "live", False):
+        from pipeline.live.cli import open_live_source
+
+        return open_live_source(args)
     return ReplaySource(episode, realtime=args.realtime, speed=args.speed)
 
 
@@ -179,7 +189,7 @@ def run(args: argparse.Namespace) -> int:
     if args.out.suffix != ".mcap":
         raise UserError(f"--out {args.out}: expected a .mcap file name")
     viewer = viewer_executable() if args.spawn else None  # refused before anything is written
-    inputs = [*args.replay, args.classifier, *(p for p in (args.map, args.maps) if p)]
+    inputs = [*(args.replay or []), args.classifier, *(p for p in (args.map, args.maps) if p)]
     for flag, path in (("--out", args.out), ("--out", sidecar(args.out, "latency")),
                        ("--out", sidecar(args.out, "summary")), ("--rrd", args.rrd)):
         if path is not None:
@@ -189,8 +199,8 @@ def run(args: argparse.Namespace) -> int:
     which = mapping_name(args.mapping, "--mapping") if args.mapping else cfg.mapping
     # everything that can be refused is checked before the first frame
     listed = listed_maps(args.maps) if args.maps is not None else None
-    episode = choose_replay(args.replay, listed)
-    if episode is None:  # with --maps: no episode's participant has a map
+    episode = None if args.live else choose_replay(args.replay, listed)
+    if episode is None and not args.live:  # with --maps: no episode's participant has a map
         who = sorted({_participant(p) for p in args.replay})
         why = (f"no map of participant {', '.join(map(repr, who))} in {args.maps} (maps of "
                f"{', '.join(sorted(listed)) or 'nobody'})")
@@ -199,11 +209,14 @@ def run(args: argparse.Namespace) -> int:
                             "first")
         print(f"teleop: skipped: {why}", file=sys.stderr)
         return 0
-    source = open_source(args, episode)
+    # live: subscribe once the model and the map are loaded, so no frame waits for them
+    source = None if args.live else open_source(args, episode)
     if args.map is None:
-        args.map = map_of(args.maps, source.participant, listed)
+        args.map = map_of(args.maps, source.participant if source else None, listed)
     classifier = load_streaming_classifier(args.classifier, cfg, device=args.device)
     loaded = load_mapping(args.map, which, force=args.force_map, profile=args.profile)
+    if source is None:
+        source = open_source(args, episode)
     if source.participant and source.participant != loaded.participant:
         print(f"warning: {source.name} shows {source.participant}, but {args.map} is the map of "
               f"{loaded.participant}", file=sys.stderr)
@@ -237,10 +250,13 @@ def run(args: argparse.Namespace) -> int:
             from pipeline.viz.teleop import blueprint
 
             viz.rec.connect_grpc(spawn_viewer(viewer), default_blueprint=blueprint())
-    with TeleopBagWriter(args.out, meta=inputs) as bag:
-        sinks = [bag] + ([viz] if viz is not None else [])
+    from pipeline.live.cli import live_bag_writer, live_sinks, live_summary
+
+    writer = live_bag_writer(args) if args.live else TeleopBagWriter
+    with writer(args.out, meta=inputs) as bag:
+        sinks = live_sinks(args, source, bag) + [bag] + ([viz] if viz is not None else [])
         result = run_loop(source, loop, sinks)
-        summary = result.summary()
+        summary = {**result.summary(), **live_summary(sinks)}
         bag.finish({"n_frames": str(result.n_frames), "complete": str(result.complete).lower(),
                     "stop_reason": result.stop_reason or "",
                     "interventions": summary["interventions"]})

@@ -1,0 +1,52 @@
+"""A DDS domain of one test module alone, so that live tests running side by side (pytest
+-n) never mix their graphs: each module locks a domain id for its duration."""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+FIRST, COUNT = 100, 100  # domains 100-199 (Cyclone's port formula allows up to 232)
+
+
+def _claim() -> tuple[int, int]:
+    start = os.getpid() % COUNT
+    for k in range(COUNT):
+        domain = FIRST + (start + k) % COUNT
+        path = Path(tempfile.gettempdir()) / f"tps-lrcn-dds-domain-{domain}.lock"
+        fd = os.open(path, os.O_CREAT | os.O_RDWR, 0o600)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            continue
+        return domain, fd
+    raise RuntimeError("no free DDS domain id in 100-199")
+
+
+_current: list[int] = []
+
+
+@pytest.fixture(scope="module", autouse=True)
+def live_domain() -> Iterator[int]:
+    """Autouse in the modules that import it: a domain id no other test process uses while
+    the module runs (:func:`domain` returns it)."""
+    domain_id, fd = _claim()
+    _current[:] = [domain_id]
+    try:
+        yield domain_id
+    finally:
+        _current.clear()
+        os.close(fd)
+
+
+def domain() -> int:
+    """The domain id of the running module (see :func:`live_domain`)."""
+    if not _current:
+        raise RuntimeError("import live_domain from _fixtures_live into the test module")
+    return _current[0]
