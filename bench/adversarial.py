@@ -250,7 +250,7 @@ def out_file_attempts() -> list[Attempt]:
             Attempt("output file", ["pipeline", "viz", "episode", ep, "--out", target]),
             Attempt("output file", ["pipeline", "teleop", "--replay", ep, "--map", "m.json",
                                     "--classifier", "c", "--out", target]),
-            Attempt("output file", ["pipeline", "predict", "--hands", "stored/hands",
+            Attempt("output file", ["pipeline", "viz", "classifier", "--hands", "stored/hands",
                                     "--first-episode", "--out", target]),
             Attempt("output file", ["analysis", "report", "--reports", "stored", "--out",
                                     target]),
@@ -443,7 +443,7 @@ def bomb_and_model_attempts(root: Path) -> list[Attempt]:
     subprocess.run([sys.executable, "-c", _WRITE_MODELS, str(models), json.dumps(changes)],
                    check=True, env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)})
     for name in changes:
-        out.append(Attempt("model files", ["pipeline", "predict", "--model",
+        out.append(Attempt("model files", ["pipeline", "viz", "classifier", "--model",
                                            str(models / name / "lrcn_n4.safetensors"),
                                            "--hands", "stored/hands", "--first-episode",
                                            "--out", "new/x.rrd"]))

@@ -35,7 +35,7 @@ from pathlib import Path
 _ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(_ROOT), str(_ROOT / "tests")]
 
-from pipeline.atomic import write_json  # noqa: E402
+from study.atomic import write_json  # noqa: E402
 
 FPS = 30.0
 

@@ -22,7 +22,7 @@ $(CLF_OUT) &: $(CLF_HANDS)/index.parquet $(GRID_SRC) $(PROFILE_FILE) | $(INSTALL
 
 # The first episode of the hand dataset (its participant and episode ids come from the data).
 $(CLF_RRD): $(CLF_MODELS)/lrcn.safetensors $(PREDICT_SRC) $(CLF_HANDS)/index.parquet
-	$(PY) -m pipeline predict --model $< --hands $(CLF_HANDS) --first-episode --out $@ \
+	$(PY) -m pipeline viz classifier --model $< --hands $(CLF_HANDS) --first-episode --out $@ \
 	  --force
 
 bench/results/classifier.json: bench/classifier.py $(BENCH_CLASSIFIER_SRC) $(PROFILE_FILE) \

@@ -13,7 +13,6 @@ COMMANDS: dict[str, str] = {
     "import": "pipeline.importers.cli",
     "viz": "pipeline.viz.cli",
     "grid": "pipeline.classify.cli",
-    "predict": "pipeline.viz.classifier",
     "calibration-synth": "pipeline.mapping.calibsynth",
     "calibrate": "pipeline.calibrate_cli",
     "mapping-compare": "pipeline.mapping.compare",

@@ -50,3 +50,11 @@ def domain() -> int:
     if not _current:
         raise RuntimeError("import live_domain from _fixtures_live into the test module")
     return _current[0]
+
+
+def raw_payloads(bag, topic: str) -> list[bytes]:
+    """The serialised messages of ``topic`` in a :class:`pipeline.importers.bags.Bag`, in bag
+    order, undecoded (what play must put on the wire byte for byte)."""
+    return [bytes(raw) for reader in bag.readers
+            for _, _, raw in reader.messages(
+                connections=[c for c in reader.connections if c.topic == topic])]

@@ -261,7 +261,7 @@ def test_commands_writing_a_file_target_get_force_and_folder_commands_do_not(tre
         assert len(found) == 1, (pattern, found)
         return found[0]
 
-    for pattern in (r"pipeline viz episode", r"pipeline predict", r"pipeline simulate trial",
+    for pattern in (r"pipeline viz episode", r"pipeline viz classifier", r"pipeline simulate trial",
                     r"pipeline mapping-compare", r"analysis report", r"--mapping tps ",
                     r"--mapping napm "):
         assert re.search(r" --force( |$)", command(pattern)), command(pattern)

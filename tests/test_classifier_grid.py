@@ -200,7 +200,7 @@ def test_grid_cells_cover_protocols_and_folds(setup):
 
 def _cli(argv, capsys):
     code = run_commands("python -m pipeline", "", {"grid": "pipeline.classify.cli",
-                                                   "predict": "pipeline.viz.classifier"}, argv)
+                                                   "viz": "pipeline.viz.cli"}, argv)
     return code, capsys.readouterr()
 
 
@@ -240,7 +240,7 @@ def test_cli_stale_dataset_exits_2(setup, tmp_path, capsys):
 def test_cli_corrupt_model_file_exits_2(setup, tmp_path, capsys):
     (tmp_path / "m.safetensors").write_bytes(b"junk")
     (tmp_path / "m.json").write_text("[1, 2]")
-    code, out = _cli(["predict", "--model", str(tmp_path / "m.safetensors"), "--hands",
+    code, out = _cli(["viz", "classifier", "--model", str(tmp_path / "m.safetensors"), "--hands",
                       str(setup[1]), "--episode", "syn01_e1", "--out", str(tmp_path / "x.rrd")],
                      capsys)
     assert code == 2 and "not a hand-state classifier" in out.err

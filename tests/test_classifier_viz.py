@@ -60,7 +60,8 @@ def test_predict_and_teleop_take_a_device_and_refuse_an_absent_one(tmp_path):
     hands = make_hands(tmp_path / "hands", people=1, frames=12)
     torch.manual_seed(0)
     save_model(build_model(LRCNConfig((5,), 2, 4, (0.0, 0.0), n=2)), tmp_path / "m", {})
-    base = [sys.executable, "-m", "pipeline", "predict", "--model", str(tmp_path / "m"),
+    base = [sys.executable, "-m", "pipeline", "viz", "classifier", "--model",
+            str(tmp_path / "m"),
             "--hands", str(hands), "--episode", "syn01_e1"]
     ok = subprocess.run(base + ["--out", str(tmp_path / "a.rrd"), "--device", "cpu"],
                         cwd=root, capture_output=True, text=True, timeout=120)

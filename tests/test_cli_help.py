@@ -40,3 +40,19 @@ def test_help_lines_are_the_modules_docstrings():
     for module in COMMANDS.values():
         doc = (importlib.import_module(module).__doc__ or "").strip().splitlines()
         assert summary_line(module) == (doc[0] if doc else None)
+
+
+def test_makes_stage_list_names_commands_of_the_table():
+    """Make's STAGES (the roots of each stage's generated prerequisites) are command modules
+    of the two tables (or views of ``viz``), so a renamed command cannot leave Make behind."""
+    import re
+
+    from analysis.__main__ import COMMANDS as ANALYSIS
+    from pipeline.__main__ import COMMANDS as PIPELINE
+    from pipeline.viz.cli import VIEWS
+
+    text = (REPO / "Makefile").read_text()
+    stages = text.split("STAGES :=", 1)[1].split("\nPROJECT_PY", 1)[0]
+    roots = re.findall(r"=(?:\$\(ENTRY\)|analysis\.__main__),([\w.]+)", stages)
+    known = set(PIPELINE.values()) | set(ANALYSIS.values()) | set(VIEWS.values())
+    assert roots and not sorted(set(roots) - known)

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 from _fixtures_import import REAL
-from _fixtures_live import domain, live_domain  # noqa: F401 (autouse fixture)
+from _fixtures_live import domain, live_domain, raw_payloads  # noqa: F401 (autouse fixture)
 
 from pipeline.importers.bags import Bag
 
@@ -44,7 +44,7 @@ def refused(proc: subprocess.Popen, *words: str) -> None:
 def test_real_rosbag2_bag_arrives_byte_for_byte():
     with Bag([TALKER]) as bag:
         types = dict(bag.topics)
-        want = {t: [bytes(raw) for _, _, raw in bag.raw_messages(t)] for t in types}
+        want = {t: raw_payloads(bag, t) for t in types}
     graph = dds.Graph(domain())
     try:
         readers = {t: graph.reader(t, m, reliable=True, depth=256) for t, m in types.items()}

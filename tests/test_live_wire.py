@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from _fixtures_data import small_episode
-from _fixtures_live import domain, live_domain  # noqa: F401 (autouse fixture)
+from _fixtures_live import domain, live_domain, raw_payloads  # noqa: F401 (autouse fixture)
 from _fixtures_teleop import map_file, tiny_model
 
 from pipeline.episode import write_episode
@@ -190,7 +190,7 @@ def test_played_payloads_are_rosbags_cdr_byte_for_byte(inputs):
     graph = dds.Graph(domain())
     try:
         with Bag([inputs["episode"]]) as bag:
-            want = {t: [bytes(raw) for _, _, raw in bag.raw_messages(t)] for t in bag.topics}
+            want = {t: raw_payloads(bag, t) for t in bag.topics}
             types = dict(bag.topics)
         readers = {t: graph.reader(t, m, reliable=True, depth=256,
                                    transient_local=m == "sensor_msgs/msg/CameraInfo")

@@ -175,13 +175,6 @@ class Bag:
         for _, stamp, msg in self._decoded((topic,)):
             yield stamp, msg
 
-    def raw_messages(self, topic: str) -> Iterator[tuple[Any, int, bytes]]:
-        """(connection, bag time ns, serialised bytes) of ``topic`` (no decoding)."""
-        for reader in self.readers:
-            conns = [c for c in reader.connections if c.topic == topic]
-            if conns:
-                yield from reader.messages(connections=conns)
-
     def first(self, topic: str) -> Any:
         for _, msg in self.messages(topic):
             return msg

@@ -7,9 +7,9 @@ from functools import partial
 from typing import Any
 
 from pipeline.episode import MAX_FPS, MIN_FPS
-from pipeline.errors import UserError
 from pipeline.live.outputs import ROBOT_STATE_TOPIC, LiveTopics
 from pipeline.live.play import MAX_WAIT_S, add_dds_arguments, open_graph
+from study.errors import UserError
 
 
 def add_live_arguments(p: argparse.ArgumentParser) -> None:

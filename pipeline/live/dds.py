@@ -35,7 +35,7 @@ from functools import cache
 from typing import Any, Final
 from xml.sax.saxutils import quoteattr
 
-from pipeline.errors import UserError
+from study.errors import UserError
 
 LOOPBACK: Final[str] = "127.0.0.1"
 #: participants a host can hold with ParticipantIndex auto (each probes the others' ports)

@@ -85,7 +85,7 @@ class LiveBagWriter(TeleopBagWriter):
         self.n_robot_states = 0
 
     def __enter__(self) -> LiveBagWriter:
-        from pipeline.atomic import atomic_path
+        from study.atomic import atomic_path
 
         tmp = self._stack.enter_context(atomic_path(self.path, suffix=".mcap"))
         self._fh = self._stack.enter_context(open(tmp, "wb"))

@@ -17,11 +17,11 @@ import time
 from pathlib import Path
 from typing import Any, Final
 
-from pipeline.errors import UserError
 from pipeline.importers import ImportFailure
 from pipeline.importers.bags import CAMERA_INFO, Bag
 from pipeline.live.dds import LOOPBACK, Graph, RawWriter, typestore
 from pipeline.teleop.sources import sleep_until
+from study.errors import UserError
 
 #: longest wait any option may ask for (seconds); fastest playback
 MAX_WAIT_S: Final[float] = 3600.0

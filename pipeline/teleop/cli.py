@@ -18,16 +18,17 @@ import time
 from pathlib import Path
 from typing import Any, Final
 
-from pipeline.atomic import write_json
 from pipeline.cli import add_force_argument
 from pipeline.episode import open_episode
-from pipeline.errors import UserError
+from pipeline.profiles import load_section_config
 from pipeline.teleop.components import load_mapping, load_streaming_classifier
-from pipeline.teleop.config import load_config
+from pipeline.teleop.config import TeleopConfig
 from pipeline.teleop.loop import LoopResult, TeleopLoop, run_loop
 from pipeline.teleop.output import TeleopBagWriter
 from pipeline.teleop.sources import FrameSource, ReplaySource
 from study import outputs
+from study.atomic import write_json
+from study.errors import UserError
 from study.ids import is_id
 from study.jsonio import read_json
 from study.vocabulary import mapping_name
@@ -195,7 +196,7 @@ def run(args: argparse.Namespace) -> int:
         if path is not None:
             outputs.claim_file(path, "pipeline teleop", force=args.force, inputs=inputs,
                                flag=flag)
-    cfg = load_config(args.profile)
+    cfg = load_section_config(args.profile, "teleop", TeleopConfig)
     which = mapping_name(args.mapping, "--mapping") if args.mapping else cfg.mapping
     # everything that can be refused is checked before the first frame
     listed = listed_maps(args.maps) if args.maps is not None else None

@@ -9,7 +9,7 @@ from typing import Annotated, Any
 from annotated_types import Interval, Len
 
 from pipeline.hands import CropConfig
-from pipeline.profiles import build_config, load_section_config
+from pipeline.profiles import build_config
 from pipeline.teleop.control import ControlConfig
 from pipeline.teleop.filters import GripperConfig, OneEuroConfig
 from pipeline.teleop.safety import SafetyConfig
@@ -60,10 +60,3 @@ def config_from_dict(data: dict[str, Any], where: str = "teleop") -> TeleopConfi
     """A :class:`TeleopConfig` from a (partial) dict; absent settings keep their defaults."""
     return build_config(TeleopConfig, data, where)
 
-
-def load_config(profile: str) -> TeleopConfig:
-    """The ``teleop`` section of a profile as a :class:`TeleopConfig`.
-
-    Deprecated: call ``load_section_config(profile, "teleop", TeleopConfig)``
-    (:mod:`pipeline.profiles`). Kept only while pipeline/teleop/cli.py imports it."""
-    return load_section_config(profile, "teleop", TeleopConfig)

@@ -22,8 +22,8 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from pipeline.episode import EpisodeError, EpisodeReader, Frame, open_episode
-from pipeline.errors import UserError
 from pipeline.kinect import Intrinsics
+from study.errors import UserError
 
 
 class SourceStopped(UserError):

@@ -86,7 +86,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    outputs.claim_file(args.out, "pipeline predict", force=args.force,
+    outputs.claim_file(args.out, "pipeline viz classifier", force=args.force,
                        inputs=[args.model, args.hands])
     data = load_hands(args.hands)
     if args.first_episode:
