@@ -53,10 +53,10 @@ CROPS_NB = "reports/notebooks/hand_crops.html"
     ("analysis/figures.py", [FIGURES, REPORT], [STATS, COHORT, GRID, HANDS]),
     # the profile parser is read by every stage
     ("pipeline/profiles/__init__.py", [EPISODES, HANDS, GRID, MAPS, COHORT, REPORT], []),
-    # ingest reads bags through rosmsg.py (missing from the hand-written list before)
+    # ingest reads bags through rosmsg.py
     ("pipeline/rosmsg.py", [EPISODES, HANDS], []),
-    # the crops notebook uses windows.py
-    ("pipeline/windows.py", [CROPS_NB, GRID], [HANDS, EPISODES]),
+    # the grid cuts its windows with windows.py; the crops notebook reads the dataset alone
+    ("pipeline/windows.py", [GRID], [HANDS, EPISODES, CROPS_NB]),
     ("pipeline/viz/calibration.py", [MAPS], [HANDS, EPISODES]),
 ])
 def test_touching_one_source_makes_exactly_its_dependents_out_of_date(tree, source,
