@@ -13,6 +13,7 @@ from pathlib import Path
 
 from study.errors import UserError
 from study.jsonio import read_json
+from study.outputs import listing
 
 #: chunk compression of generated episodes. lz4 rather than MCAP's default zstd: on a
 #: 697-frame synthetic episode (512 x 424 depth) zstd wrote in 3.8-4.1 s and read back in
@@ -37,9 +38,8 @@ def previous_files(out: Path, manifest: str, list_key: str | tuple[str, ...]) ->
                             "another --out") from None
     foreign = sorted(present - listed)
     if foreign:
-        more = f" and {len(foreign) - 3} more" if len(foreign) > 3 else ""
         raise UserError(f"{out}: holds episodes this generator did not write "
-                        f"({', '.join(foreign[:3])}{more}); choose another --out (your own "
+                        f"({listing(foreign)}); choose another --out (your own "
                         "recordings belong in dataset/recordings/)")
     return present
 

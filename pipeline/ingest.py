@@ -10,7 +10,7 @@ import argparse
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -26,7 +26,7 @@ from pipeline.hands_dataset import (
     file_sha256,
     write_hands,
 )
-from pipeline.profiles import profile_section
+from pipeline.profiles import load_section_config
 from study import outputs
 from study.errors import UserError
 
@@ -126,9 +126,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     outputs.claim_dir(args.out, "pipeline ingest", force=args.force, inputs=args.episodes,
                       replaces=True, own=HAND_DATASET_FILES)
-    section = profile_section(args.profile, "ingest")
-    known = {f.name for f in fields(CropConfig)}
-    cfg = CropConfig(**{k: v for k, v in section.items() if k in known})
+    cfg = load_section_config(args.profile, "ingest", CropConfig)
     summary = ingest(list(args.episodes), args.out, cfg, args.salvage, max(args.jobs, 1))
     for ep in summary["episodes"]:
         if ep["damaged"]:

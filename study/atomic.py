@@ -45,7 +45,7 @@ def atomic_path(target: str | os.PathLike[str], suffix: str = "") -> Iterator[Pa
         yield tmp_path
         if tmp_path.exists():  # mkstemp creates 0600; give the artifact the usual mode
             os.chmod(tmp_path, 0o666 & ~_UMASK)
-        _mark_if_claimed(target.parent)
+        outputs.mark_if_claimed(target.parent)
         os.replace(tmp_path, target)
     except BaseException:
         tmp_path.unlink(missing_ok=True)
@@ -69,7 +69,7 @@ def atomic_dir(target: str | os.PathLike[str]) -> Iterator[Path]:
         writers = (outputs.read_marker(target) or set()) | outputs.claimed_commands(target)
         if writers:  # the folder keeps its marker across the swap
             outputs.write_marker(tmp, writers)
-        _mark_if_claimed(target.parent)
+        outputs.mark_if_claimed(target.parent)
         if target.is_dir() and not target.is_symlink() and _exchange(tmp, target):
             shutil.rmtree(tmp, ignore_errors=True)  # tmp now holds the previous folder
             return
@@ -150,12 +150,6 @@ def remove_stale_temporaries(target: str | os.PathLike[str]) -> list[str]:
                 entry.unlink(missing_ok=True)
             removed.append(entry.name)
     return removed
-
-
-def _mark_if_claimed(folder: Path) -> None:
-    commands = outputs.claimed_commands(folder)
-    if commands and folder.is_dir():
-        outputs.write_marker(folder, commands)
 
 
 def write_json(target: str | os.PathLike[str], obj: Any) -> None:

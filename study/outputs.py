@@ -40,6 +40,8 @@ REPO_ROOT: Final[Path] = Path(__file__).resolve().parents[1]
 _claimed: dict[Path, set[str]] = {}
 # real paths of this process's inputs, which no atomic write may replace
 _inputs: set[Path] = set()
+# (folder, commands) whose marker this process has written (by mark_if_claimed)
+_marked: set[tuple[Path, frozenset[str]]] = set()
 
 
 def _real(path: str | os.PathLike[str]) -> Path:
@@ -110,7 +112,10 @@ def pid_alive(pid: int) -> bool:
 
 
 def write_marker(folder: str | os.PathLike[str], commands: Iterable[str]) -> None:
-    """Record ``commands`` (with those already recorded) in ``folder``'s marker."""
+    """Record ``commands`` (with those already recorded) in ``folder``'s marker.
+
+    Written by hand rather than with :func:`study.atomic.atomic_path`, which calls this
+    module before each write."""
     folder = Path(folder)
     names = sorted((read_marker(folder) or set()) | set(commands))
     for stale in folder.glob(f"{MARKER}.tmp-*"):  # of a killed writer
@@ -127,7 +132,8 @@ def _entries(folder: Path) -> list[str]:
                   and not (e.name.startswith(f"{MARKER}.tmp-")))
 
 
-def _listing(names: list[str]) -> str:
+def listing(names: list[str]) -> str:
+    """The first three of ``names``, and how many more (for a one-line message)."""
     more = f" and {len(names) - 3} more" if len(names) > 3 else ""
     return ", ".join(names[:3]) + more
 
@@ -158,7 +164,7 @@ def claim_dir(path: str | os.PathLike[str], command: str, *, force: bool = False
             hint = (f"; --force takes it over if it holds only this command's files "
                     f"({', '.join(own)})" if own else "")
             raise UserError(f"{flag} {given}: folder holds files this project did not write "
-                            f"({_listing(foreign or entries)}); give a new or empty folder"
+                            f"({listing(foreign or entries)}); give a new or empty folder"
                             f"{hint}")
     elif entries and replaces and writers - {command}:
         raise UserError(f"{flag} {given}: also holds the output of "
@@ -210,6 +216,16 @@ def check_not_input(target: str | os.PathLike[str]) -> None:
 def claimed_commands(folder: str | os.PathLike[str]) -> set[str]:
     """Commands of this process that claimed ``folder`` (empty when none did)."""
     return _claimed.get(_real(folder), set())
+
+
+def mark_if_claimed(folder: Path) -> None:
+    """Write the marker of ``folder`` if this process claimed it, once per set of commands
+    (called by the atomic writes before they rename into the folder)."""
+    commands = claimed_commands(folder)
+    key = (_real(folder), frozenset(commands))
+    if commands and key not in _marked and folder.is_dir():
+        write_marker(folder, commands)
+        _marked.add(key)
 
 
 def mark_claimed() -> None:

@@ -118,11 +118,17 @@ def section_schema(section: str) -> type:
 def profile_section(name: str, section: str) -> dict[str, Any]:
     """One stage's section of a profile, checked against its schema; an absent section is a
     user error."""
+    data, where = _raw_section(name, section)
+    build_config(section_schema(section), data, where)
+    return dict(data)
+
+
+def _raw_section(name: str, section: str) -> tuple[Any, str]:
+    """Section ``section`` of profile ``name``, unchecked, and its name for messages."""
     data = load_profile(name)
     if section not in data:
         raise UserError(f"profile {name!r} has no section {section!r}")
-    build_config(section_schema(section), data[section], f"profile {_label(name)}: {section}")
-    return dict(data[section])
+    return data[section], f"profile {_label(name)}: {section}"
 
 
 _Config = TypeVar("_Config")
@@ -131,8 +137,12 @@ _Config = TypeVar("_Config")
 def load_section_config(name: str, section: str, cls: type[_Config]) -> _Config:
     """Section ``section`` of profile ``name`` (:func:`profile_section`) as the frozen
     configuration dataclass ``cls``, e.g. ``load_section_config(profile, "teleop",
-    TeleopConfig)``; absent settings keep their defaults (:func:`build_config`)."""
-    return build_config(cls, profile_section(name, section), f"profile {name}: {section}")
+    TeleopConfig)``; absent settings keep their defaults (:func:`build_config`). The section
+    is validated once where ``cls`` is its schema."""
+    data, where = _raw_section(name, section)
+    if cls is not section_schema(section):
+        build_config(section_schema(section), data, where)
+    return build_config(cls, data, where)
 
 
 def check_profile(name: str) -> dict[str, Any]:
