@@ -33,6 +33,7 @@ import numpy as np
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 from study.atomic import write_json  # noqa: E402
+from study.errors import UserError  # noqa: E402
 
 
 def _attempts(people: list[Any], maps: list[Any], cfg: Any, scene: Any, profile: str,
@@ -209,17 +210,23 @@ def main() -> int:
     fi = _fraction(sessions)
     res["failed_attempt_fraction_ideal"] = fi["fraction"]
     res["failed_attempts_ideal"] = fi
-    if Path(args.classifier).is_file():
+    from pipeline.classify.deployed.load import deployed_model  # the package loads torch
+
+    try:
+        model: Path | None = deployed_model(args.classifier)
+    except UserError:  # a models folder without the chosen model
+        model = None
+    if model is not None and model.is_file():
         from pipeline.simulate.cohort import Resources, run_participant
 
         rc = Resources(scene, dataclasses.replace(phys, hand_source="classifier"),
-                       args.profile, args.classifier)
+                       args.profile, str(model))
         recs = [run_participant(i, scale_traits(sp, theta), rc) for i, (sp, _) in enumerate(ck)]
         att = [a for r in recs for a in r["attempts"]]
         nf = sum(a["outcome"] == "fail" for a in att)
         res["failed_attempt_fraction_classifier"] = nf / max(len(att), 1)
         res["failed_attempts_classifier"] = {"failed": nf, "attempts": len(att),
-                                             "classifier": args.classifier}
+                                             "classifier": str(model)}
     else:
         res["failed_attempt_fraction_classifier"] = None
         res["failed_attempts_classifier"] = {"reason": f"no classifier at {args.classifier}"}

@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from pipeline.classify.deployed.load import deployed_model
 from pipeline.episode import open_episode
 from pipeline.profiles import load_section_config
 from pipeline.teleop.cli import map_of
@@ -67,6 +68,7 @@ def main() -> int:
 
     cfg = load_section_config(args.profile, "teleop", TeleopConfig)
     torch.set_num_threads(1)
+    args.classifier = deployed_model(args.classifier)  # a models folder: its chosen family
     clf = load_streaming_classifier(args.classifier, cfg)  # also sets torch to cfg.torch_threads
     torch.set_num_threads(1)  # the benchmark is defined on one core, whatever the profile
     decoded = [decode_ms(p) for p in args.episodes]

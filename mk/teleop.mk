@@ -4,8 +4,10 @@
 # calibration stage; when none of the episodes' participants has one, the replay is skipped
 # with one line (and retried by the next make, as its files do not exist).
 TELEOP_OUT := $(REPORTS)/teleop
-TELEOP_MODEL := $(DERIVED)/models/lrcn.safetensors
-TELEOP_INPUTS := $(EPISODE_INPUTS) $(MAPS)/index.json $(TELEOP_MODEL)
+# the models folder: teleop loads the family chosen there on real hands (docs/classifier.md)
+TELEOP_MODEL := $(DERIVED)/models
+TELEOP_INPUTS := $(EPISODE_INPUTS) $(MAPS)/index.json \
+  $(addprefix $(TELEOP_MODEL)/,cnn.safetensors cnn.json lrcn.safetensors lrcn.json)
 TELEOP_RUNS := $(foreach m,tps napm,$(TELEOP_OUT)/replay_$(m).mcap)
 TELEOP_ALL := $(TELEOP_RUNS) $(foreach m,tps napm,$(TELEOP_OUT)/replay_$(m).latency.json \
   $(TELEOP_OUT)/replay_$(m).summary.json $(REPORTS)/rrd/teleop_$(m).rrd)

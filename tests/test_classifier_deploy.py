@@ -178,3 +178,24 @@ def test_deployed_models_trained_beside_the_grid_equal_those_trained_after_it(tm
         assert got_rec["threads"] == rec["threads"]
         assert got_rec.get("features_from") == rec.get("features_from")
     assert BesideTheGrid(None, prof, hands, seed=0, deploy=False).recipes({}) == {}
+
+
+def test_a_models_folder_deploys_the_family_chosen_on_real_hands(run, tmp_path):
+    import shutil
+
+    from pipeline.classify.deployed.load import deployed_model
+
+    models = tmp_path / "models"
+    shutil.copytree(run["deployed"] / "models", models)
+    # no choice recorded (no real set present): the LRCN, as the paper deploys
+    assert deployed_model(models) == models / "lrcn.safetensors"
+    for reading in ("lrcn", "cnn"):  # the CNN last: its model goes below
+        for fam in ("cnn", "lrcn"):
+            meta = json.loads((models / f"{fam}.json").read_text())
+            meta["real_data"] = {"reading": reading}
+            (models / f"{fam}.json").write_text(json.dumps(meta))
+        assert deployed_model(models) == models / f"{reading}.safetensors"
+        assert deployed_model(models / "lrcn.safetensors") == models / "lrcn.safetensors"
+    (models / "cnn.safetensors").unlink()
+    with pytest.raises(UserError, match="no cnn.safetensors"):
+        deployed_model(models)

@@ -27,7 +27,8 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scene", type=Path, default=None,
                    help="task scene JSON (default: the study's, pipeline/simulate/data)")
     p.add_argument("--classifier", default=None,
-                   help="hand-state model (default dataset/derived/models/lrcn.safetensors)")
+                   help="hand-state model, or a models folder: the family chosen there on real "
+                        "hands (default dataset/derived/models)")
     p.add_argument("--hand-source", choices=("classifier", "ideal"), default=None,
                    help="replay the classifier on the participant's hand, or an ideal reader")
     p.add_argument("--jobs", type=int, default=None, help="worker processes (default: profile)")
@@ -95,7 +96,7 @@ def _config(args: argparse.Namespace) -> Any:
 
 
 def _resources(args: argparse.Namespace, cfg: Any) -> Any:
-    from pipeline.classify.deployed.load import load_classifier
+    from pipeline.classify.deployed.load import deployed_model, load_classifier
     from pipeline.simulate.cohort import Resources, default_classifier
     from pipeline.simulate.scene import load_scene
 
@@ -105,7 +106,7 @@ def _resources(args: argparse.Namespace, cfg: Any) -> Any:
         from pipeline.profiles import load_section_config
         from pipeline.teleop.config import TeleopConfig
 
-        clf = str(args.classifier or default_classifier())
+        clf = str(deployed_model(args.classifier or default_classifier()))
         # refuse a missing model before any work starts; the hand crops are cut as the
         # teleop loop cuts them, so the model must fit that
         tcfg = load_section_config(args.profile, "teleop", TeleopConfig)

@@ -406,4 +406,5 @@ def natural_index(pid: str) -> int:
 
 
 def default_classifier() -> str:
-    return os.path.join("dataset", "derived", "models", "lrcn.safetensors")
+    """The models folder of ``make grid``: its model chosen on real hands is loaded."""
+    return os.path.join("dataset", "derived", "models")

@@ -55,7 +55,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                       help="folder of maps (python -m pipeline calibrate --maps DIR): the map "
                            "of the replayed episode's participant")
     p.add_argument("--classifier", type=Path, required=True, metavar="MODEL",
-                   help="hand-state model (.safetensors beside its .json)")
+                   help="hand-state model (.safetensors beside its .json), or a models folder: "
+                        "the family chosen there on real hands (docs/classifier.md)")
     p.add_argument("--mapping", default=None, metavar="NAME",
                    help="pose map: TPS-PM (alias tps) or NA-PM (alias napm); default from the "
                         "profile")
@@ -190,6 +191,9 @@ def run(args: argparse.Namespace) -> int:
     if args.out.suffix != ".mcap":
         raise UserError(f"--out {args.out}: expected a .mcap file name")
     viewer = viewer_executable() if args.spawn else None  # refused before anything is written
+    from pipeline.classify.deployed.load import deployed_model  # the package loads torch
+
+    args.classifier = deployed_model(args.classifier)
     inputs = [*(args.replay or []), args.classifier, *(p for p in (args.map, args.maps) if p)]
     for flag, path in (("--out", args.out), ("--out", sidecar(args.out, "latency")),
                        ("--out", sidecar(args.out, "summary")), ("--rrd", args.rrd)):

@@ -45,10 +45,39 @@ def check_classifier(meta: dict[str, Any], n: int, crop: CropConfig, window: int
                             "expected the same crop configuration as the training data")
 
 
+#: the families whose model files a models folder holds, in the order tried for the choice
+FAMILIES = ("lrcn", "cnn")
+
+
+def deployed_model(path: str | os.PathLike[str]) -> Path:
+    """The model file the gripper obeys: ``path`` itself when it names a model, or, for a
+    models folder, the family chosen on real hands
+    (:mod:`pipeline.classify.evaluation.realchoice`: ``real_data.reading`` of its model JSON),
+    the LRCN when no choice is recorded. A missing folder or model is a :class:`UserError`."""
+    from study.jsonio import read_json_object
+
+    p = Path(path)
+    if not p.is_dir():
+        return p
+    reading = "lrcn"
+    for fam in FAMILIES:
+        js = p / f"{fam}.json"
+        if js.is_file():
+            choice = read_json_object(js).get("real_data", {}).get("reading")
+            if choice in FAMILIES:
+                reading = choice
+                break
+    st = p / f"{reading}.safetensors"
+    if not st.is_file():
+        raise UserError(f"{p} holds no {reading}.safetensors (the model chosen for the "
+                        "gripper); train it first (make grid) or pass --classifier MODEL")
+    return st
+
+
 def load_classifier(path: str | os.PathLike[str], crop: CropConfig, window: int | None = None,
                     torch_threads: int | None = None, device: str | None = None) -> Any:
-    """The trained CNN/LRCN at ``path`` (the .safetensors, the .json or the stem), in eval
-    mode, checked by :func:`check_classifier`; wrap it in
+    """The trained CNN/LRCN at ``path`` (the .safetensors, the .json, the stem, or a models
+    folder: :func:`deployed_model`), in eval mode, checked by :func:`check_classifier`; wrap it in
     :class:`pipeline.classify.StreamingClassifier` for frame-by-frame use.
 
     torch_threads: set torch's intra-op threads first (None: leave them); device: where the
@@ -58,7 +87,7 @@ def load_classifier(path: str | os.PathLike[str], crop: CropConfig, window: int 
 
     from pipeline.classify.model.modelfile import load_model, read_meta
 
-    p = Path(path)
+    p = deployed_model(path)
     st = p.with_suffix(".safetensors") if p.suffix in ("", ".json") else p
     if not st.is_file():
         raise UserError(f"classifier model {st} not found; train it first (make grid) or pass "
