@@ -77,7 +77,8 @@ STAGES := SYNTH=$(ENTRY),pipeline.synth.cli INGEST=$(ENTRY),pipeline.ingest.cli 
   BENCH_INGEST=bench/ingest.py BENCH_CLASSIFIER=bench/classifier.py BENCH_TPS=bench/tps.py \
   BENCH_TELEOP=bench/teleop.py BENCH_IMPORT=bench/import.py BENCH_SIMULATE=bench/simulate.py \
   BENCH_PERCEPTION=bench/perception.py BENCH_HAND_ADAPT=bench/hand_adapt.py \
-  BENCH_CV_CEILING=bench/cv_ceiling.py BENCH_ADVERSARIAL=bench/adversarial.py \
+  BENCH_CV_CEILING=bench/cv_ceiling.py BENCH_LRCN_TEMPORAL=bench/lrcn_temporal.py \
+  BENCH_ADVERSARIAL=bench/adversarial.py \
   BENCH_LIVE=bench/live.py
 PROJECT_PY := $(shell find $(wildcard pipeline analysis study bench notebooks) -name '[!.]*.py' \
   -not -path '*/__pycache__/*' -not -path '*/.*')

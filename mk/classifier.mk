@@ -65,3 +65,13 @@ bench/results/cv_ceiling.json: $(BENCH_CV_CEILING_SRC) $(PROFILE_FILE) $(CLF_HAN
 
 .PHONY: bench-ceiling
 bench-ceiling: bench/results/cv_ceiling.json ## The CV ceiling of the paper's crops (20 min)
+
+# The LRCN's augmentation on real hands (docs/real-hands.md): the deployed LRCN recipe with
+# whole-window and re-timed windows, on the paper's two folds and every real set. About
+# 10 minutes on 2 cores: its own target, not part of `make bench`.
+bench/results/lrcn_temporal.json: $(BENCH_LRCN_TEMPORAL_SRC) $(PROFILE_FILE) \
+    $(CLF_HANDS)/index.parquet | $(INSTALLED)
+	$(PY) bench/lrcn_temporal.py --profile "$$PROFILE" --hands $(CLF_HANDS) --out $@
+
+.PHONY: bench-temporal
+bench-temporal: bench/results/lrcn_temporal.json ## LRCN augmentations on real hands (10 min)

@@ -12,6 +12,7 @@ from pipeline.classify.model.augment import (
     augment_crops,
     occluder_mask,
     profile_augment,
+    temporal_rows,
 )
 from pipeline.classify.model.networks import CNNConfig, LRCNConfig, build_model
 from pipeline.classify.model.train import TrainConfig, WindowSet, fit
@@ -140,3 +141,65 @@ def test_identity_hook_trains_exactly_as_without_augmentation():
         m = build_model(cfg)
         out.append(fit(m, data, TrainConfig(epochs=2, batch_size=8), 0, hook)["train_loss"])
     assert np.allclose(out[0], out[1])
+
+
+def windows(b: int = 200, n: int = 15) -> np.ndarray:
+    return (np.arange(b) * 3 + 100)[:, None] + np.arange(-n + 1, 1)[None]
+
+
+@pytest.mark.parametrize("cfg", [AugmentConfig(still_window=0.5),
+                                 AugmentConfig(frame_repeat=0.4),
+                                 AugmentConfig(slow_rate=0.3),
+                                 AugmentConfig(still_window=0.2, frame_repeat=0.2, slow_rate=0.5)])
+def test_retimed_windows_keep_their_last_frame_and_never_look_ahead(cfg):
+    rows = windows()
+    out = temporal_rows(rows, cfg, np.random.default_rng(0))
+    assert out.shape == rows.shape and out.dtype == rows.dtype
+    assert np.array_equal(out[:, -1], rows[:, -1])  # the labelled frame
+    assert (np.diff(out, axis=1) >= 0).all()  # time runs forward, frames only repeat
+    assert ((out >= rows[:, :1]) & (out <= rows[:, -1:])).all()  # inside the window
+    assert not np.array_equal(out, rows)
+
+
+def test_each_temporal_factor_does_what_it_says():
+    rows, rng = windows(4000), np.random.default_rng(1)
+    still = temporal_rows(rows, AugmentConfig(still_window=0.3), rng)
+    is_still = (still == still[:, -1:]).all(axis=1)
+    assert abs(is_still.mean() - 0.3) < 0.03
+    assert np.array_equal(still[~is_still], rows[~is_still])
+    rep = temporal_rows(rows, AugmentConfig(frame_repeat=0.25), rng)
+    repeated = np.diff(rep, axis=1) == 0  # frame k+1 repeats frame k
+    assert abs(repeated[:, :-1].mean() - 0.25) < 0.02 and not repeated[:, -1].any()
+    slow = temporal_rows(rows, AugmentConfig(slow_rate=0.5), rng)
+    span = slow[:, -1] - slow[:, 0]  # (n - 1) r, r in [0.5, 1]
+    assert span.min() >= 7 - 1 and span.max() == 14 and span.mean() == pytest.approx(10.5, abs=0.3)
+
+
+def test_temporal_factors_off_draw_nothing_and_change_nothing():
+    rows, rng = windows(), np.random.default_rng(2)
+    state = rng.bit_generator.state
+    assert temporal_rows(rows, AugmentConfig(), rng) is rows
+    assert rng.bit_generator.state == state
+    with pytest.raises(UserError):
+        AugmentConfig(slow_rate=0.0)
+    with pytest.raises(UserError):
+        AugmentConfig(still_window=1.5)
+
+
+def test_fit_retimes_the_windows_it_trains_on():
+    frames = crops(40)
+    rows = np.arange(4, 40)[:, None] + np.arange(-4, 1)[None]
+    data = WindowSet(frames, rows, (np.arange(4, 40) % 2).astype(np.int64))
+    seen = []
+
+    def retime(r, rng):
+        seen.append(r.copy())
+        return np.repeat(r[:, -1:], r.shape[1], axis=1)
+
+    torch.manual_seed(0)
+    fit(build_model(LRCNConfig((5,), 2, 3, (0.0, 0.0), n=5)), data,
+        TrainConfig(epochs=1, batch_size=8), 0, retime=retime)
+    assert sum(len(r) for r in seen) == len(data)
+    # the hook gets the batch's windows as the data hold them
+    assert all(np.array_equal(np.sort(r, axis=0), rows[np.isin(rows[:, -1], r[:, -1])])
+               for r in seen)

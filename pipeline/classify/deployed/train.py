@@ -33,7 +33,12 @@ import numpy as np
 import torch
 
 from pipeline.classify.evaluation.adapt import training_hand_fill
-from pipeline.classify.model.augment import AugmentConfig, augment_crops, profile_augment
+from pipeline.classify.model.augment import (
+    AugmentConfig,
+    augment_crops,
+    profile_augment,
+    temporal_rows,
+)
 from pipeline.classify.model.data import HandsData, cell_sets
 from pipeline.classify.model.modelfile import save_model
 from pipeline.classify.model.networks import (
@@ -149,12 +154,15 @@ def train_deployed(cfg: ModelConfig, train: TrainConfig, aug: AugmentConfig | No
     if features is not None:
         model.features.load_state_dict(features.state_dict())
         model.features.requires_grad_(False)  # Adam skips parameters without gradients
-    hook = None
+    hook = retime = None
     if aug is not None:
         def hook(crops: np.ndarray, groups: np.ndarray, rng: np.random.Generator) -> np.ndarray:
             return augment_crops(crops, groups, aug, rng)
+        if aug.temporal and cfg.n > 1:
+            def retime(rows: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+                return temporal_rows(rows, aug, rng)
     t0 = time.perf_counter()
-    hist = fit(model, tr, train, seed=seed, augment=hook)
+    hist = fit(model, tr, train, seed=seed, augment=hook, retime=retime)
     rec: dict[str, Any] = {"config": cfg.to_dict(), "cid": cfg.cid, "weights": weight_count(cfg),
                            "train": asdict(train), "augment": aug.to_dict() if aug else None,
                            "protocol": protocol, "fold": fold, "threads": threads,

@@ -39,13 +39,26 @@ class AugmentConfig:
     occluder_gap: Annotated[float, Interval(ge=0.0, lt=0.5)] = 0.2  # occluders keep this
     #                  fraction of the crop side off the centre
     probability: Fraction = 0.5  # chance that a group is augmented at all (else left as is)
+    # temporal augmentation of a window's frame rows (temporal_rows; 0 / 1 turn each off)
+    still_window: Fraction = 0.0  # chance that a window shows its last frame n times
+    frame_repeat: Fraction = 0.0  # chance per frame that a stalled stream repeats the last one
+    slow_rate: Annotated[float, Interval(gt=0.0, le=1.0)] = 1.0  # slowest frame step: a
+    #                  window's frames step by a rate drawn in [slow_rate, 1] (a faster sensor)
 
     def __post_init__(self) -> None:
         bad = [f.name for f in fields(self) if getattr(self, f.name) < 0]
         if bad or self.scale >= 1 or self.probability > 1 or self.edge_dropout > 1 \
-                or self.pixel_dropout > 1 or self.occluder > 1 or self.occluder_gap >= 0.5:
+                or self.pixel_dropout > 1 or self.occluder > 1 or self.occluder_gap >= 0.5 \
+                or self.still_window > 1 or self.frame_repeat > 1 \
+                or not 0 < self.slow_rate <= 1:
             raise UserError(f"classifier.augment: expected non-negative ranges (scale < 1, "
-                            f"probabilities <= 1, occluder_gap < 0.5); got {asdict(self)}")
+                            f"probabilities <= 1, occluder_gap < 0.5, 0 < slow_rate <= 1); "
+                            f"got {asdict(self)}")
+
+    @property
+    def temporal(self) -> bool:
+        """Whether any temporal factor is on (:func:`temporal_rows` changes windows)."""
+        return self.still_window > 0 or self.frame_repeat > 0 or self.slow_rate < 1
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> AugmentConfig:
@@ -140,6 +153,36 @@ def augment_crops(crops: np.ndarray, groups: np.ndarray, cfg: AugmentConfig,
             b[drop] = 0
         out[i] = b
     return out
+
+
+def temporal_rows(rows: np.ndarray, cfg: AugmentConfig, rng: np.random.Generator
+                  ) -> np.ndarray:
+    """Windows' frame rows (B, n) int, re-timed; the last frame (the labelled one) stays.
+
+    In this order: with ``slow_rate`` < 1, window b steps through its frames at a rate r_b
+    drawn in [slow_rate, 1] (frame k shows row n-1 - round(r_b (n-1-k)): repeated frames, as
+    from a faster sensor or a slower hand); each earlier frame repeats the one before it with
+    chance ``frame_repeat`` (a stalled stream); a window becomes ``still_window`` with that
+    chance (every frame its last). Nothing is drawn for a factor that is off.
+    """
+    rows = np.asarray(rows)
+    b, n = rows.shape
+    if n < 2 or not cfg.temporal:
+        return rows
+    k = np.arange(n)
+    pos = np.broadcast_to(k, (b, n))
+    if cfg.slow_rate < 1:
+        rate = rng.uniform(cfg.slow_rate, 1.0, (b, 1))
+        pos = (n - 1) - np.rint(rate * (n - 1 - k)).astype(np.int64)
+    if cfg.frame_repeat > 0:
+        stall = rng.random((b, n)) < cfg.frame_repeat
+        stall[:, 0] = stall[:, -1] = False  # the first has none before it; the last is labelled
+        # each stalled frame shows the latest frame before it that was not stalled
+        keep = np.where(stall, 0, k)
+        pos = np.take_along_axis(pos, np.maximum.accumulate(keep, axis=1), axis=1)
+    if cfg.still_window > 0:
+        pos = np.where(rng.random((b, 1)) < cfg.still_window, n - 1, pos)
+    return np.take_along_axis(rows, pos, axis=1)
 
 
 def profile_augment(section: dict[str, Any] | None) -> AugmentConfig | None:

@@ -190,6 +190,8 @@ def lr_schedule(opt: torch.optim.Optimizer, cfg: TrainConfig,
 #: augmentation hook: (crops (M, 50, 50) uint8, group (M,) int, rng) -> augmented crops;
 #: crops of one group (a window, or a block of overlapping windows) share one transform
 Augment = Callable[[np.ndarray, np.ndarray, np.random.Generator], np.ndarray]
+#: re-timing hook: (windows' frame rows (B, n) int, rng) -> rows (B, n), the last column kept
+Retime = Callable[[np.ndarray, np.random.Generator], np.ndarray]
 
 
 def _forward_augmented(model: CNN | LRCN, frames: np.ndarray, rows: np.ndarray, share: bool,
@@ -212,12 +214,15 @@ def _forward_augmented(model: CNN | LRCN, frames: np.ndarray, rows: np.ndarray, 
 
 
 def fit(model: CNN | LRCN, data: WindowSet, cfg: TrainConfig, seed: int,
-        augment: Augment | None = None, *, device: str | torch.device | None = None,
-        channels_last: bool = False, max_batches: int | None = None) -> dict[str, Any]:
+        augment: Augment | None = None, *, retime: Retime | None = None,
+        device: str | torch.device | None = None, channels_last: bool = False,
+        max_batches: int | None = None) -> dict[str, Any]:
     """Train ``model`` in place on ``data``; returns the per-epoch training loss and timings.
 
     ``seed`` drives the batch order; the caller seeds torch (initial weights, dropout masks).
-    ``augment`` (default none: the paper's method) transforms each batch's crops.
+    ``augment`` (default none: the paper's method) transforms each batch's crops;
+    ``retime`` (default none) re-times each batch's windows first
+    (:func:`pipeline.classify.model.augment.temporal_rows`).
     device: where to train (None: where the model is; "auto" picks CUDA when present).
     max_batches: stop each epoch after this many batches (benchmarks time a fixed fraction).
     """
@@ -243,12 +248,13 @@ def fit(model: CNN | LRCN, data: WindowSet, cfg: TrainConfig, seed: int,
         total, count = 0.0, 0
         batches = _batches(len(data), cfg, rng)
         for idx in batches[:max_batches]:
+            rows = data.rows[idx] if retime is None else retime(data.rows[idx], aug_rng)
             with _autocast(dev, cfg.amp):
                 if augment is None:
-                    logits = forward_rows(model, data.frames, data.rows[idx],
+                    logits = forward_rows(model, data.frames, rows,
                                           share=cfg.block > 1, channels_last=channels_last)
                 else:
-                    logits = _forward_augmented(model, data.frames, data.rows[idx],
+                    logits = _forward_augmented(model, data.frames, rows,
                                                 cfg.block > 1, augment, aug_rng, channels_last)
             loss = loss_fn(logits.float(), labels[torch.from_numpy(idx).to(dev)])
             opt.zero_grad(set_to_none=True)
