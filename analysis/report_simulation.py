@@ -10,13 +10,16 @@ from __future__ import annotations
 
 import io
 from pathlib import Path
-from typing import Any, Final
+from typing import TYPE_CHECKING, Any, Final
 
 import pandas as pd
 
 from analysis.render import Block, figure, figure_png, fmt, links, missing, note, table, text
 from study.errors import UserError
 from study.jsonio import read_json
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 MAPS: Final[tuple[str, str]] = ("NA-PM", "TPS-PM")
 RAW: Final[tuple[str, ...]] = ("simulation/fit.json", "simulation/fit.csv",
@@ -134,7 +137,7 @@ def power_finding(paper_power: dict[str, Any], fit: dict[str, Any] | None) -> st
 
 # --------------------------------------------------------------------------- figures
 
-def _png(fig: Any) -> bytes:
+def _png(fig: Figure) -> bytes:
     import matplotlib.pyplot as plt
 
     buf = io.BytesIO()

@@ -20,7 +20,7 @@ import zlib
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Final
+from typing import IO, TYPE_CHECKING, Any, Final
 
 import lz4.frame
 import numpy as np
@@ -38,6 +38,9 @@ from pipeline.kinect import KINECT_V2, N_JOINTS, Intrinsics
 from study.atomic import atomic_path
 from study.errors import UserError
 from study.ids import check_id
+
+if TYPE_CHECKING:
+    from mcap.summary import Summary
 
 #: Version of the episode format; readers accept the same major version (1.0: 512 x 424
 #: only; 1.1: any depth resolution, the optional SDK hand-state topic).
@@ -414,7 +417,7 @@ class EpisodeReader:
         for item in pending:
             yield self._frame(*item, side, tol, driver)
 
-    def _frame(self, stamp: int, value: Any, side: dict[str, _Track], tol: int,
+    def _frame(self, stamp: int, value: np.ndarray, side: dict[str, _Track], tol: int,
                driver: str) -> Frame:
         self.frames_read += 1
         if driver == TOPIC_DEPTH:
@@ -473,7 +476,7 @@ class EpisodeReader:
                     "be recovered; rerun with --salvage to ingest them") from None
             self.damage = self.damage or str(damaged)
 
-    def _convert(self, topic: str, msg: Any, log_time: int) -> tuple[int, Any]:
+    def _convert(self, topic: str, msg: Any, log_time: int) -> tuple[int, np.ndarray | int]:
         if topic == TOPIC_DEPTH:
             return rosmsg.stamp_ns(msg.header.stamp), self._depth(msg)
         if topic == TOPIC_JOINTS:
@@ -536,7 +539,7 @@ class _Track:
         self.stamps: list[int] = []
         self.values: list[Any] = []
 
-    def add(self, stamp: int, value: Any) -> None:
+    def add(self, stamp: int, value: np.ndarray | int) -> None:
         self.stamps.append(stamp)
         self.values.append(value)
 
@@ -644,7 +647,7 @@ def _read_summary(path: Path) -> tuple[dict[str, str] | None, dict[str, str], An
     return meta, topics, info, None
 
 
-def _first_camera_info(fh: Any, summary: Any, size: int, path: Path) -> Any:
+def _first_camera_info(fh: IO[bytes], summary: Summary, size: int, path: Path) -> Any:
     """The first camera info message, read from its chunk (bounded, :func:`_chunk_records`);
     a file without chunk indexes is read linearly."""
     ids = {ch.id for ch in summary.channels.values() if ch.topic == TOPIC_CAMERA_INFO}
@@ -821,7 +824,7 @@ class _Bounded:
     """A file read front to back that never reads past its end, so that a damaged length
     field cannot make the MCAP reader allocate more than the file holds."""
 
-    def __init__(self, fh: Any, size: int):
+    def __init__(self, fh: IO[bytes], size: int):
         self._fh, self._left = fh, size
 
     def read(self, n: int = -1) -> bytes:

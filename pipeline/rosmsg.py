@@ -8,7 +8,10 @@ type's own fields, then each dependency after a line of ``=`` and ``MSG: <type>`
 from __future__ import annotations
 
 from functools import cache
-from typing import IO, Any, Final
+from typing import IO, TYPE_CHECKING, Any, Final
+
+if TYPE_CHECKING:
+    from rosbags.typesys.store import Typestore
 
 _SEP: Final[str] = "=" * 80
 
@@ -58,7 +61,7 @@ COMPRESSIONS: Final[tuple[str, ...]] = ("zstd", "lz4", "none")
 
 
 @cache
-def _typestore() -> Any:
+def _typestore() -> Typestore:
     """rosbags' ROS 2 typestore: the standard types of MSGDEFS with generated CDR encoders."""
     from rosbags.typesys import Stores, get_typestore
 

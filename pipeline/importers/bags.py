@@ -83,7 +83,7 @@ class Bag:
         for p in self.paths:
             if not p.exists():
                 raise ImportFailure(f"{p}: no such file or folder")
-        self.readers: list[Any] = []
+        self.readers: list[AnyReader] = []
         self._read: dict[str, list[tuple[int, Any]]] = {}  # topic -> messages, see prefetch
         self._on_close: list[Callable[[], None]] = []
         try:

@@ -82,7 +82,7 @@ def _frame_clock(n: int) -> np.ndarray:
     return (np.arange(n) * (1e9 / FPS)).astype(np.int64)
 
 
-def _pick_body(ids: Iterable[Any], wanted: str | None, source: str) -> Any:
+def _pick_body(ids: Iterable[Any], wanted: str | None, source: str) -> str:
     counts = Counter(str(i) for i in ids)
     if not counts:
         raise ImportFailure(f"{source}: holds no tracked body")

@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Final
+from typing import TYPE_CHECKING, Any, Final
 
 import av
 import numpy as np
@@ -28,6 +28,9 @@ from pipeline.episode import MAX_SIDE
 from pipeline.importers import ImportFailure
 from pipeline.kinect import Intrinsics
 from study.jsonio import parse_json, read_json_object
+
+if TYPE_CHECKING:
+    from av.container import InputContainer
 
 #: depth mode -> (binned calibration resolution, crop offset, output resolution), from the
 #: Azure Kinect SDK's mode table
@@ -90,7 +93,7 @@ def read_mkv_depth(path: str | Path, calibration: str | Path | None = None) -> M
                             f"({type(exc).__name__}: {exc})") from None
 
 
-def _read_depth(container: Any, path: Path, calibration: str | Path | None) -> MkvDepth:
+def _read_depth(container: InputContainer, path: Path, calibration: str | Path | None) -> MkvDepth:
     depth = next((s for s in container.streams.video
                   if s.metadata.get("title") == "DEPTH" or "K4A_DEPTH_TRACK" in s.metadata),
                  None)
@@ -166,7 +169,7 @@ def _header_only(path: Path) -> bool:
     return True
 
 
-def _calibration(container: Any, path: Path, given: str | Path | None
+def _calibration(container: InputContainer, path: Path, given: str | Path | None
                  ) -> tuple[dict[str, Any], str]:
     """The calibration JSON and where it came from (for the summary and the metadata)."""
     if given is not None:

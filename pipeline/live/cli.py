@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import argparse
 from functools import partial
-from typing import Any
+from typing import TYPE_CHECKING
 
 from pipeline.episode import MAX_FPS, MIN_FPS
 from pipeline.live.outputs import ROBOT_STATE_TOPIC, LiveTopics
 from pipeline.live.play import MAX_WAIT_S, add_dds_arguments, open_graph
 from study.errors import UserError
+
+if TYPE_CHECKING:
+    from pipeline.live.outputs import LiveBagWriter
 
 
 def add_live_arguments(p: argparse.ArgumentParser) -> None:
@@ -76,7 +79,7 @@ def live_topics(args: argparse.Namespace) -> LiveTopics:
     return LiveTopics(**names)
 
 
-def live_bag_writer(args: argparse.Namespace) -> Any:
+def live_bag_writer(args: argparse.Namespace) -> partial[LiveBagWriter]:
     """The output bag's writer with --live: the teleop bag that also logs the robot's joint
     states (called with the teleop bag writer's arguments)."""
     from pipeline.live.outputs import LiveBagWriter

@@ -32,10 +32,15 @@ from __future__ import annotations
 import time
 from collections.abc import Sequence
 from functools import cache
-from typing import Any, Final
+from typing import TYPE_CHECKING, Any, Final
 from xml.sax.saxutils import quoteattr
 
 from study.errors import UserError
+
+if TYPE_CHECKING:
+    from cyclonedds.builtin import BuiltinDataReader
+    from cyclonedds.qos import Qos
+    from rosbags.typesys.store import Typestore
 
 LOOPBACK: Final[str] = "127.0.0.1"
 #: participants a host can hold with ParticipantIndex auto (each probes the others' ports)
@@ -96,7 +101,7 @@ def config_xml(interface: str = LOOPBACK, peers: Sequence[str] = (LOOPBACK,)) ->
 # ----------------------------------------------------------------------------- types
 
 @cache
-def typestore(store: str = "ROS2_HUMBLE") -> Any:
+def typestore(store: str = "ROS2_HUMBLE") -> Typestore:
     """rosbags' typestore of a ROS 2 distribution (message classes, CDR (de)serialisers)."""
     from rosbags.typesys import Stores, get_typestore
 
@@ -159,7 +164,7 @@ def deserialize(cdr: bytes | memoryview, ros_type: str, store: str = "ROS2_HUMBL
 
 # ----------------------------------------------------------------------------- endpoints
 
-def qos(reliable: bool, depth: int, transient_local: bool = False) -> Any:
+def qos(reliable: bool, depth: int, transient_local: bool = False) -> Qos:
     """Reader/writer QoS: reliability, keep-last ``depth``, durability, classic CDR."""
     from cyclonedds.core import Policy
     from cyclonedds.qos import Qos
@@ -347,7 +352,7 @@ class Graph:
             raise
         self.waitset = WaitSet(self.participant)
         self._waited: list[RawReader] = []
-        self._pubs: Any = None
+        self._pubs: BuiltinDataReader | None = None
         self._topics: dict[str, str] = {}
 
     def writer(self, ros_topic: str, ros_type: str, **kw: Any) -> RawWriter:

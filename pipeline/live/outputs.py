@@ -23,11 +23,12 @@ the bag beside the commands (:class:`LiveBagWriter`).
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 from array import array
 from dataclasses import dataclass
-from typing import Any, Final
+from typing import TYPE_CHECKING, Any, Final
 
 import numpy as np
 
@@ -47,6 +48,10 @@ from pipeline.teleop.output import (
     pose_msg,
 )
 from pipeline.teleop.safety import Flag
+
+if TYPE_CHECKING:
+    from pipeline.live.source import LiveSource
+    from pipeline.robot.kinematics import VP6242
 
 POSE: Final[str] = "geometry_msgs/msg/PoseStamped"
 TRAJECTORY: Final[str] = "trajectory_msgs/msg/JointTrajectory"
@@ -82,7 +87,7 @@ class LiveBagWriter(TeleopBagWriter):
     joint states as they arrive (``robot_topic``, sensor_msgs/JointState, log time = their
     arrival), beside the commands."""
 
-    def __init__(self, path: Any, meta: dict[str, str] | None = None,
+    def __init__(self, path: str | os.PathLike[str], meta: dict[str, str] | None = None,
                  robot_topic: str = ROBOT_STATE_TOPIC, chunk_size: int = 256 * 1024) -> None:
         super().__init__(path, meta=meta, chunk_size=chunk_size)
         self.robot_topic = robot_topic
@@ -138,7 +143,7 @@ class DdsSink:
     stage = "publish"
 
     def __init__(self, graph: Graph, topics: LiveTopics = LiveTopics(), fps: float = 30.0,
-                 robot: Any = None, source: Any = None,
+                 robot: VP6242 | None = None, source: LiveSource | None = None,
                  status_every_s: float = 0.0, bag: LiveBagWriter | None = None) -> None:
         from pipeline.robot.kinematics import JOINT_NAMES, default_robot
 

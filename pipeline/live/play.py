@@ -23,7 +23,7 @@ import sys
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any, Final
+from typing import TYPE_CHECKING, Any, Final
 
 from pipeline.episode import TOPIC_JOINTS, EpisodeMessages
 from pipeline.importers import ImportFailure
@@ -33,6 +33,10 @@ from pipeline.importers.bodies import FORMATS, BodyStream, read_body_file
 from pipeline.live.dds import LOOPBACK, Graph, RawWriter, dds_topic, serialize, typestore
 from pipeline.teleop.sources import sleep_until
 from study.errors import UserError
+
+if TYPE_CHECKING:
+    from rosbags.highlevel import AnyReader
+    from rosbags.interfaces import Connection
 
 #: longest wait any option may ask for (seconds); fastest playback
 MAX_WAIT_S: Final[float] = 3600.0
@@ -154,7 +158,7 @@ class Player:
                 return int(log_time) - first, align_body(body, first, offset)
         raise ImportFailure(f"{self.bag.name}: {topic} has no message to align --body with")
 
-    def converter(self, k: int, reader: Any, msgtype: str) -> Callable[[bytes], Any]:
+    def converter(self, k: int, reader: AnyReader, msgtype: str) -> Callable[[bytes], Any]:
         """Raw bytes of reader ``k``'s ``msgtype`` -> ROS 2 CDR: as stored (ROS 2), else
         rosbags' own ROS 1 -> ROS 2 migration (the one ``rosbags-convert`` applies)."""
         key = (k, msgtype)
@@ -179,7 +183,7 @@ class Player:
             streams.append(self._body_items(shift, body))
         return heapq.merge(*streams, key=lambda item: (item[0], item[1]))
 
-    def _reader_items(self, k: int, reader: Any, conns: list[Any]) -> Iterator[Item]:
+    def _reader_items(self, k: int, reader: AnyReader, conns: list[Connection]) -> Iterator[Item]:
         for n, (conn, log_time, raw) in enumerate(reader.messages(connections=conns)):
             convert = self.converter(k, reader, conn.msgtype)
             yield int(log_time), 2 * n, conn.topic, (lambda c=convert, r=raw: c(r))
@@ -249,7 +253,7 @@ def run(args: argparse.Namespace) -> int:
     elif args.body_time_offset is not None or args.body_id is not None:
         raise UserError("--body-time-offset and --body-id belong to --body FILE")
     graph = open_graph(args)
-    player: Any = None
+    player: Player | None = None
     try:
         player = Player(args.recording, graph, args.topics, body=body, body_topic=args.body_as,
                         body_offset=args.body_time_offset, depth_topic=args.depth_topic)

@@ -24,7 +24,7 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict
 from importlib import resources
 from pathlib import Path
-from typing import Any, Final
+from typing import TYPE_CHECKING, Any, Final
 
 import numpy as np
 
@@ -37,6 +37,13 @@ from pipeline.mapping.session import N_KEYPOSES, STRETCH_PROMPT
 from pipeline.robot.keyposes import default_robot_keyposes, read_keypose_csv
 from pipeline.synth.handbank import render_window, room_planes
 from study.atomic import write_json
+
+if TYPE_CHECKING:
+    from pipeline.hands import CropConfig
+    from pipeline.kinect import Intrinsics
+    from pipeline.synth.body import BodyPose
+    from pipeline.synth.participants import SimParticipant
+    from pipeline.synth.people import Person
 
 GENERATOR: Final[str] = "pipeline.mapping.calibsynth/1"
 MANIFEST: Final[str] = "manifest.json"
@@ -53,7 +60,7 @@ def author_keyposes() -> np.ndarray:
     return read_keypose_csv(AUTHOR_KEYPOSES)
 
 
-def person_keyposes(person: Any, rng: np.random.Generator,
+def person_keyposes(person: Person, rng: np.random.Generator,
                     cfg: CalibSynthConfig) -> np.ndarray:
     """(16, 3) intended keyposes of ``person`` (mirrored u_rs, metres), from their own reach."""
     T = author_keyposes()
@@ -84,7 +91,7 @@ def _ou(rng: np.random.Generator, shape: tuple[int, ...], sigma: float,
     return x
 
 
-def plan_attempts(person: Any, cfg: CalibSynthConfig) -> list[dict[str, Any]]:
+def plan_attempts(person: Person, cfg: CalibSynthConfig) -> list[dict[str, Any]]:
     """The attempts of one participant: [{attempt, mistake, keyposes, factor}], seeded."""
     rng = np.random.default_rng(np.random.SeedSequence([person.seed, 0xCA1B]))
     Y = default_robot_keyposes()
@@ -114,7 +121,7 @@ def plan_attempts(person: Any, cfg: CalibSynthConfig) -> list[dict[str, Any]]:
     return plan
 
 
-def generate_session(person: Any, attempt: dict[str, Any],
+def generate_session(person: Person, attempt: dict[str, Any],
                      cfg: MappingConfig) -> tuple[Episode, np.ndarray]:
     """One calibration session of ``person``: the episode and the intended keyposes (16, 3)."""
     from pipeline.synth.body import BodyPose, skeleton  # the body model is only needed here
@@ -184,7 +191,7 @@ HAND_MOVE_S: Final[float] = 1.0  # seconds between prompts (moving to the next k
 HAND_EPISODE: Final[str] = "hand"  # episode id of the hand-prompt recording
 
 
-def hand_prompt_plan(person: Any, X: np.ndarray, mirror: bool, rng: np.random.Generator,
+def hand_prompt_plan(person: Person, X: np.ndarray, mirror: bool, rng: np.random.Generator,
                      fps: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Hand targets (T, 3), true closure (T,) and prompt (T,) int8 of the hand prompts.
 
@@ -216,8 +223,8 @@ def hand_prompt_plan(person: Any, X: np.ndarray, mirror: bool, rng: np.random.Ge
     return np.vstack(hand), np.concatenate(closure), np.concatenate(prompt).astype(np.int8)
 
 
-def _hand_prompt_poses(person: Any, rng: np.random.Generator, hand: np.ndarray,
-                       closure: np.ndarray) -> list[Any]:
+def _hand_prompt_poses(person: Person, rng: np.random.Generator, hand: np.ndarray,
+                       closure: np.ndarray) -> list[BodyPose]:
     from pipeline.synth.body import BodyPose
 
     T = len(hand)
@@ -229,7 +236,7 @@ def _hand_prompt_poses(person: Any, rng: np.random.Generator, hand: np.ndarray,
             for t in range(T)]
 
 
-def generate_hand_prompts(person: Any, cfg: MappingConfig) -> Episode:
+def generate_hand_prompts(person: Person, cfg: MappingConfig) -> Episode:
     """The hand-prompt recording of ``person``: a kind ``hands`` episode (depth + joints)
     whose ``/hand_state/label`` is the prompted state (absent between prompts)."""
     from pipeline.kinect import FPS, KINECT_V2
@@ -270,7 +277,8 @@ def generate_hand_prompts(person: Any, cfg: MappingConfig) -> Episode:
     return ep
 
 
-def hand_prompt_windows(participant: Any, cfg: MappingConfig) -> tuple[list[Any], np.ndarray]:
+def hand_prompt_windows(participant: SimParticipant, cfg: MappingConfig
+                        ) -> tuple[list[tuple[np.ndarray, np.ndarray, Intrinsics]], np.ndarray]:
     """A simulated participant's hand prompts, rendered only in a window around the hand (as
     the simulation's hand bank): per frame (depth mm, joints, window intrinsics), and the
     prompt (T,). The windows can be cut with any crop (:func:`crop_windows`), as a recording
@@ -291,7 +299,8 @@ def hand_prompt_windows(participant: Any, cfg: MappingConfig) -> tuple[list[Any]
     return windows, prompt
 
 
-def crop_windows(windows: list[Any], crop_cfg: Any = None) -> tuple[np.ndarray, np.ndarray]:
+def crop_windows(windows: list[tuple[np.ndarray, np.ndarray, Intrinsics]],
+                 crop_cfg: CropConfig | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Crops (T, 50, 50) and valid (T,) of rendered windows (:func:`hand_prompt_windows`)."""
     from pipeline.hands import CropConfig, crop_hand
 
@@ -304,7 +313,8 @@ def crop_windows(windows: list[Any], crop_cfg: Any = None) -> tuple[np.ndarray, 
     return crops, valid
 
 
-def hand_prompt_crops(participant: Any, cfg: MappingConfig, crop_cfg: Any = None
+def hand_prompt_crops(participant: SimParticipant, cfg: MappingConfig,
+                      crop_cfg: CropConfig | None = None
                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Crops (T, 50, 50), valid (T,), prompt (T,) of a simulated participant's hand prompts
     (:func:`hand_prompt_windows` cut with ``crop_cfg``)."""
@@ -312,7 +322,7 @@ def hand_prompt_crops(participant: Any, cfg: MappingConfig, crop_cfg: Any = None
     return (*crop_windows(windows, crop_cfg), prompt)
 
 
-def _write_hand(person: Any, cfg: MappingConfig, out: Path) -> dict[str, Any]:
+def _write_hand(person: Person, cfg: MappingConfig, out: Path) -> dict[str, Any]:
     ep = generate_hand_prompts(person, cfg)
     path = write_episode(out / f"{ep.meta.key}.mcap", ep, compression=GENERATED_COMPRESSION)
     return {"file": path.name, "participant": person.pid, "episode": HAND_EPISODE,
@@ -320,7 +330,7 @@ def _write_hand(person: Any, cfg: MappingConfig, out: Path) -> dict[str, Any]:
             "sha256": hashlib.sha256(path.read_bytes()).hexdigest()}
 
 
-def _write_one(person: Any, attempt: dict[str, Any], cfg: MappingConfig,
+def _write_one(person: Person, attempt: dict[str, Any], cfg: MappingConfig,
                out: Path) -> dict[str, Any]:
     ep, X = generate_session(person, attempt, cfg)
     path = write_episode(out / f"{ep.meta.key}.mcap", ep, compression=GENERATED_COMPRESSION)

@@ -19,7 +19,7 @@ space). Both maps send it to the robot, and we measure:
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Final
+from typing import TYPE_CHECKING, Any, Final
 
 import numpy as np
 from scipy.spatial import ConvexHull, Delaunay
@@ -31,6 +31,9 @@ from pipeline.mapping.qa import hull_samples
 from pipeline.robot.workspace import RobotWorkspace
 from study.atomic import atomic_path
 from study.errors import UserError
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
 
 METHODS: Final[tuple[str, ...]] = ("NA-PM", "TPS-PM")
 COLUMNS: Final[tuple[str, ...]] = (
@@ -161,7 +164,7 @@ def figure(rows: list[dict[str, Any]], path: Path) -> Path:
     colours = {"NA-PM": "#d95f02", "TPS-PM": "#1b9e77"}
     x = np.arange(len(METHODS))
 
-    def panel(ax: Any, keys: list[str], names: list[str], title: str, ylabel: str) -> None:
+    def panel(ax: Axes, keys: list[str], names: list[str], title: str, ylabel: str) -> None:
         width = 0.8 / len(keys)
         for i, (key, name) in enumerate(zip(keys, names, strict=True)):
             for j, m in enumerate(METHODS):

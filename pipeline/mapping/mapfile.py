@@ -12,7 +12,7 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Final
+from typing import TYPE_CHECKING, Any, Final
 
 import numpy as np
 
@@ -23,6 +23,11 @@ from study.atomic import write_json
 from study.errors import UserError
 from study.ids import check_id
 from study.jsonio import read_json
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
+    from pipeline.robot.workspace import RobotWorkspace
 
 FORMAT: Final[str] = "tps-lrcn-teleop/pose-map"
 VERSION: Final[str] = "1.0"
@@ -63,20 +68,21 @@ class PoseMap:
     def robot_keyposes(self) -> np.ndarray:
         return self.tps.targets_
 
-    def predict(self, u_rs: Any) -> np.ndarray:
+    def predict(self, u_rs: ArrayLike) -> np.ndarray:
         """Robot targets (n, 3) for raw arm vectors (n, 3)."""
         return self.tps.predict(np.asarray(u_rs, dtype=np.float64) * self._m)
 
-    def predict_one(self, u_rs: Any, out: np.ndarray | None = None) -> np.ndarray:
+    def predict_one(self, u_rs: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """Robot target (3,) for one raw arm vector (3,): the fast path of the live loop."""
         np.multiply(u_rs, self._m, out=self._u)
         return self.tps.predict_one(self._u, out=out)
 
-    def predict_projected(self, u_rs: Any, workspace: Any) -> tuple[np.ndarray, np.ndarray]:
+    def predict_projected(self, u_rs: ArrayLike, workspace: RobotWorkspace
+                          ) -> tuple[np.ndarray, np.ndarray]:
         """Targets (n, 3) moved onto ``workspace`` (a RobotWorkspace), and which were moved."""
         return workspace.project(self.predict(np.atleast_2d(u_rs)))
 
-    def workspace(self, spacing: float = 0.005) -> Any:
+    def workspace(self, spacing: float = 0.005) -> RobotWorkspace:
         """The RobotWorkspace bounded by this map's robot keyposes (shape stored with it)."""
         from pipeline.robot.workspace import RobotWorkspace
 

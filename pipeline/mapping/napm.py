@@ -14,12 +14,17 @@ an arm-stretch recording. Targets outside the workspace are projected onto it.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from pipeline.arm import arm_length, mirror_h, tracked
 from pipeline.mapping._checks import MappingError
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
+    from pipeline.robot.workspace import RobotWorkspace
 
 # robot axis k is driven by normalised hand axis _SRC[k] (x <- u_z, y <- u_x, z <- u_y)
 _SRC = np.array([2, 0, 1])
@@ -56,7 +61,7 @@ class NaiveAffineMap:
     arm_length : metres; set by :meth:`fit` from an arm-stretch recording.
     """
 
-    def __init__(self, omega: Any, delta: Any, eta: int = 1, mirror: bool = True,
+    def __init__(self, omega: ArrayLike, delta: ArrayLike, eta: int = 1, mirror: bool = True,
                  arm_length: float | None = None) -> None:
         self.omega = omega
         self.delta = delta
@@ -65,7 +70,7 @@ class NaiveAffineMap:
         self.arm_length = arm_length
 
     @classmethod
-    def tuned(cls, u_range: Any, bounds: Any, eta: int = 1, mirror: bool = True,
+    def tuned(cls, u_range: ArrayLike, bounds: ArrayLike, eta: int = 1, mirror: bool = True,
               arm_length: float | None = None) -> NaiveAffineMap:
         """omega, delta sending the normalised box ``u_range`` onto the robot box ``bounds``.
 
@@ -102,7 +107,7 @@ class NaiveAffineMap:
                                "or pass arm_length")
         return omega, delta, float(self.arm_length)
 
-    def predict(self, u_rs: Any) -> np.ndarray:
+    def predict(self, u_rs: ArrayLike) -> np.ndarray:
         """Robot targets (n, 3) for raw arm vectors u_rs (n, 3) (before projection)."""
         omega, delta, L = self._params()
         u = np.asarray(u_rs, dtype=np.float64)
@@ -111,10 +116,11 @@ class NaiveAffineMap:
         sign = np.array([self.eta, self.eta, 1.0])
         return (sign * omega) * (u[..., _SRC] / L) + delta
 
-    def predict_one(self, u_rs: Any) -> np.ndarray:
+    def predict_one(self, u_rs: ArrayLike) -> np.ndarray:
         return self.predict(np.asarray(u_rs, dtype=np.float64))
 
-    def predict_projected(self, u_rs: Any, workspace: Any) -> tuple[np.ndarray, np.ndarray]:
+    def predict_projected(self, u_rs: ArrayLike, workspace: RobotWorkspace
+                          ) -> tuple[np.ndarray, np.ndarray]:
         """Targets (n, 3) moved onto ``workspace`` (a RobotWorkspace), and which were moved."""
         return workspace.project(self.predict(np.atleast_2d(u_rs)))
 

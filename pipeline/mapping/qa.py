@@ -19,7 +19,7 @@ being too close together or in an unexpected relative position" (§7.2). The che
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from scipy.spatial import Delaunay, QhullError
@@ -28,6 +28,9 @@ from pipeline.mapping._checks import MappingError, as_points, check_unisolvent
 from pipeline.mapping.config import HoldConfig, QAConfig
 from pipeline.mapping.session import Hold
 from pipeline.mapping.tps import ThinPlateSpline
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
 
 
 @dataclass(frozen=True)
@@ -87,7 +90,7 @@ class CalibrationQA:
         self.kernel = kernel
         self.smoothing = smoothing
 
-    def fit(self, X: Any, Y: Any, holds: list[Hold] | None = None,
+    def fit(self, X: ArrayLike, Y: ArrayLike, holds: list[Hold] | None = None,
             arm_length_m: float | None = None) -> CalibrationQA:
         """Judge user keyposes X (16, 3) against robot keyposes Y (16, 3)."""
         cfg = self.config or QAConfig()

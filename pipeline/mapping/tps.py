@@ -20,11 +20,14 @@ about half the time of a scipy call (the live teleoperation loop calls it every 
 
 from __future__ import annotations
 
-from typing import Any, Final
+from typing import TYPE_CHECKING, Any, Final
 
 import numpy as np
 
 from pipeline.mapping._checks import MappingError, as_points, check_unisolvent
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
 
 #: kernel name -> sign s such that phi = s * U is conditionally positive definite
 KERNELS: Final[dict[str, float]] = {"r": -1.0, "r2logr": 1.0}
@@ -158,7 +161,7 @@ class ThinPlateSpline:
         self.smoothing = smoothing
 
     # ------------------------------------------------------------------ fitting
-    def fit(self, X: Any, Y: Any) -> ThinPlateSpline:
+    def fit(self, X: ArrayLike, Y: ArrayLike) -> ThinPlateSpline:
         """Solve the TPS system for sources X (m, 3) and targets Y (m, 3); returns self."""
         kernel = check_kernel(self.kernel)
         lam = float(self.smoothing)
@@ -216,13 +219,13 @@ class ThinPlateSpline:
             raise MappingError("this ThinPlateSpline is not fitted yet; call fit(X, Y) first")
 
     # ------------------------------------------------------------------ evaluation
-    def _blocks(self, P: Any) -> tuple[np.ndarray, bool]:
+    def _blocks(self, P: ArrayLike) -> tuple[np.ndarray, bool]:
         self._check_fitted()
         arr = np.asarray(P, dtype=np.float64)
         single = arr.ndim == 1
         return as_points(arr[None] if single else arr, "query points"), single
 
-    def predict(self, P: Any) -> np.ndarray:
+    def predict(self, P: ArrayLike) -> np.ndarray:
         """Mapped points (n, 3) of P (n, 3); a single (3,) point gives (3,).
 
         Re-entrant: the result is a new array and the block buffers are the call's own, so
@@ -240,13 +243,13 @@ class ThinPlateSpline:
             o += self.affine_[0]
         return out[0] if single else out
 
-    def predict_affine(self, P: Any) -> np.ndarray:
+    def predict_affine(self, P: ArrayLike) -> np.ndarray:
         """Affine part ``[1, p] D`` of the map at P (n, 3)."""
         Q, single = self._blocks(P)
         out = Q @ self.affine_[1:] + self.affine_[0]
         return out[0] if single else out
 
-    def predict_nonaffine(self, P: Any) -> np.ndarray:
+    def predict_nonaffine(self, P: ArrayLike) -> np.ndarray:
         """Non-affine part ``sum_i w_i U(|p - x_i|)`` at P (n, 3)."""
         Q, single = self._blocks(P)
         out = np.empty((len(Q), 3))
@@ -257,7 +260,7 @@ class ThinPlateSpline:
                    out=out[s:s + _CHUNK])
         return out[0] if single else out
 
-    def jacobian(self, P: Any) -> np.ndarray:
+    def jacobian(self, P: ArrayLike) -> np.ndarray:
         """Analytic Jacobians (n, 3, 3), J[k, a, b] = d f_a / d p_b at P[k]; (3,) gives (3, 3).
 
         For kernel "r" the map is not differentiable at the nodes themselves (a cone); there
@@ -305,7 +308,7 @@ class ThinPlateSpline:
         self._ones3 = np.ones(3)
         self._C = np.vstack([self.coef_, self.affine_[1:], self.affine_[:1]])  # (m + 4, 3)
 
-    def predict_one(self, p: Any, out: np.ndarray | None = None) -> np.ndarray:
+    def predict_one(self, p: ArrayLike, out: np.ndarray | None = None) -> np.ndarray:
         """Map one point p (3,) -> (3,), using buffers preallocated at fit time.
 
         For the live loop: a handful of in-place numpy calls on the m nodes. Only the shape

@@ -27,13 +27,16 @@ import types
 import typing
 from importlib import resources
 from pathlib import Path
-from typing import Annotated, Any, Final, TypeVar
+from typing import TYPE_CHECKING, Annotated, Any, Final, TypeVar
 
 from annotated_types import Interval, Len
 from typing_extensions import TypedDict
 
 from study.errors import UserError
 from study.jsonio import read_json
+
+if TYPE_CHECKING:
+    from pydantic import TypeAdapter, ValidationError
 
 PROFILE_NAMES = ("quick", "paper")
 
@@ -157,7 +160,7 @@ def check_profile(name: str) -> dict[str, Any]:
 
 # ----------------------------------------------------------------------------- validation
 
-def build_config(cls: type, data: Any, where: str) -> Any:
+def build_config(cls: type[_Config], data: Any, where: str) -> _Config:
     """Dataclass ``cls`` from a (partial) profile section; absent settings keep their defaults.
 
     ``data`` is validated against ``cls``'s field types and ranges (nested dataclasses are
@@ -188,7 +191,7 @@ def build_config(cls: type, data: Any, where: str) -> Any:
 
 
 @functools.cache
-def _adapter(cls: type) -> Any:
+def _adapter(cls: type) -> TypeAdapter[Any]:
     from pydantic import TypeAdapter
 
     box = TypedDict(f"{cls.__name__}Section", {"value": cls})  # type: ignore[misc]  # noqa: UP013
@@ -226,7 +229,7 @@ _MESSAGES: Final[dict[str, str]] = {
 }
 
 
-def describe(exc: Any, cls: type, where: str) -> str:
+def describe(exc: ValidationError, cls: type, where: str) -> str:
     """One line for a pydantic ``ValidationError`` of :func:`build_config`'s schema."""
     errors = exc.errors(include_url=False)
     # of a union's alternatives, the one that got furthest names what is wrong
@@ -250,12 +253,12 @@ def describe(exc: Any, cls: type, where: str) -> str:
     return f"{where}{path}: {msg}"
 
 
-def _is_tag(part: Any) -> bool:
+def _is_tag(part: str | int) -> bool:
     """Whether a pydantic location part names a union alternative, not a key."""
     return isinstance(part, str) and ("[" in part or part[:1].isupper())
 
 
-def _keys_at(cls: Any, loc: list[Any]) -> list[str]:
+def _keys_at(cls: type, loc: list[str | int]) -> list[str]:
     """The setting names of the section at ``loc`` inside schema ``cls`` (best effort)."""
     t: Any = cls
     try:
@@ -271,7 +274,7 @@ def _keys_at(cls: Any, loc: list[Any]) -> list[str]:
     return []
 
 
-def _unwrap(t: Any, part: Any) -> Any:
+def _unwrap(t: Any, part: str | int | None) -> Any:
     """The type at location ``part`` (a field name, an index or None: just unwrap) of ``t``."""
     while True:
         origin = typing.get_origin(t)

@@ -8,11 +8,14 @@ about two grid spacings inside the exact boundary, on the safe side.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.ndimage import binary_erosion
 from scipy.spatial import cKDTree
+
+if TYPE_CHECKING:
+    from pipeline.robot.workspace import RobotWorkspace
 
 
 class GridClamp:
@@ -24,7 +27,7 @@ class GridClamp:
     bisect_steps : bisection steps of case 3 (each halves the distance to the edge).
     """
 
-    def __init__(self, workspace: Any, bisect_steps: int = 10) -> None:
+    def __init__(self, workspace: RobotWorkspace, bisect_steps: int = 10) -> None:
         self.workspace = workspace
         self.bisect_steps = bisect_steps
         shape = tuple(int(s) for s in workspace.grid_shape)
@@ -42,7 +45,7 @@ class GridClamp:
         self._deep_points = self.origin + idx * self.h
         self._tree = cKDTree(self._deep_points)
 
-    def _node(self, p: Any) -> tuple[int, int, int] | None:
+    def _node(self, p: np.ndarray) -> tuple[int, int, int] | None:
         o, h, s = self.origin, self.h, self._shape
         i = int(round((p[0] - o[0]) / h))
         j = int(round((p[1] - o[1]) / h))
@@ -51,7 +54,7 @@ class GridClamp:
             return i, j, k
         return None
 
-    def _is_deep(self, p: Any) -> bool:
+    def _is_deep(self, p: np.ndarray) -> bool:
         n = self._node(p)
         return n is not None and bool(self.deep[n])
 

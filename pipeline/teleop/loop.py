@@ -35,7 +35,7 @@ import time
 from array import array
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Final, Protocol
+from typing import TYPE_CHECKING, Any, Final, Protocol
 
 import numpy as np
 
@@ -46,6 +46,9 @@ from pipeline.teleop.config import TeleopConfig
 from pipeline.teleop.control import CONTROL_STAGES, ArmMapping, ControlLaw
 from pipeline.teleop.safety import Flag, InterventionCounts, Workspace
 from pipeline.teleop.sources import FrameSource, NoFrame, SourceStopped
+
+if TYPE_CHECKING:
+    from pipeline.episode import Frame
 
 __all__ = ["COMPUTE_STAGES", "SPANS", "ArmMapping", "HandStateModel", "LatencyLog", "LoopResult",
            "Sink", "Step", "TeleopLoop", "run_loop"]
@@ -203,7 +206,7 @@ class TeleopLoop:
         self.control = ControlLaw(mapping, workspace, cfg.control())
         self._crop_was_lost = False
 
-    def step(self, index: int, frame: Any, lat: dict[str, int]) -> Step:
+    def step(self, index: int, frame: Frame, lat: dict[str, int]) -> Step:
         """Process one frame; fills ``lat`` with each compute stage's nanoseconds, e2e (wall
         clock) and e2e_cpu (this thread's CPU time over the same span: on a busy machine
         the gap between the two is time the loop was preempted)."""

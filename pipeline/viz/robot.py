@@ -9,7 +9,7 @@ capsule per link (the physics scene's link geometry) and boxes for the gripper.
 
 from __future__ import annotations
 
-from typing import Any
+from pathlib import Path
 
 import numpy as np
 import rerun as rr
@@ -20,7 +20,7 @@ from pipeline.simulate.physics.mjcf import LINK_RADIUS, read_urdf
 from pipeline.simulate.rule_world import BODY_HALF_XY_M, PAD_WIDTH_M
 
 
-def link_poses(Q: np.ndarray, urdf: Any = None) -> tuple[np.ndarray, np.ndarray]:
+def link_poses(Q: np.ndarray, urdf: str | Path | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Joint states Q (n, 6) rad -> link origins (n, 7, 3) m and rotations (n, 7, 3, 3) of
     link1..link6 and the gripper TCP, robot base frame."""
     chain, tail = read_urdf(urdf) if urdf is not None else read_urdf()
@@ -50,7 +50,7 @@ def joints_from_tcp(tcp: np.ndarray) -> np.ndarray:
     return Q
 
 
-def log_static(rec: rr.RecordingStream, urdf: Any = None) -> None:
+def log_static(rec: rr.RecordingStream, urdf: str | Path | None = None) -> None:
     """The link capsules and gripper boxes in their link frames (once)."""
     chain, tail = read_urdf(urdf) if urdf is not None else read_urdf()
     for i in range(len(chain)):
@@ -79,8 +79,8 @@ def _quat_z_to(d: np.ndarray) -> np.ndarray:
     return Rotation.from_rotvec(axis / s * ang).as_quat()
 
 
-def log_frames(rec: rr.RecordingStream, times: list[Any], pos: np.ndarray, rot: np.ndarray,
-               gap: np.ndarray, tail: float = 0.15) -> None:
+def log_frames(rec: rr.RecordingStream, times: list[rr.TimeColumn], pos: np.ndarray,
+               rot: np.ndarray, gap: np.ndarray, tail: float = 0.15) -> None:
     """Every frame at once (rerun's columnar ``send_columns``, one call per entity instead
     of one per frame): each link's transform (parent-free, base frame), pos (n, 7, 3) m and
     rot (n, 7, 3, 3) from :func:`link_poses`, and the finger pads at gap (n,) m."""

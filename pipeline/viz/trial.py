@@ -4,11 +4,15 @@ the simulated joint states, :mod:`pipeline.viz.robot`), cubes and gripper in rob
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Final
+from typing import TYPE_CHECKING, Any, Final
 
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
+
+if TYPE_CHECKING:
+    from pipeline.simulate.scene import Scene
+    from pipeline.simulate.trial import AttemptResult
 
 APP_ID: Final[str] = "tps_lrcn_teleop"
 _CIRCLE: Final[int] = 48
@@ -19,7 +23,7 @@ def _circle(c: np.ndarray, r: float, z: float) -> np.ndarray:
     return np.column_stack([c[0] + r * np.cos(a), c[1] + r * np.sin(a), np.full_like(a, z)])
 
 
-def scene_strips(scene: Any, mode: str | None) -> dict[str, list[np.ndarray]]:
+def scene_strips(scene: Scene, mode: str | None) -> dict[str, list[np.ndarray]]:
     """Line strips (k, 3) of the workspace, regions and platform/hoop, robot frame, m."""
     z = scene.table_z
     ws = np.column_stack([scene.workspace_xy, np.full(len(scene.workspace_xy), z)])
@@ -61,7 +65,7 @@ def blueprint() -> rrb.Blueprint:
     )
 
 
-def log_trial(result: Any, scene: Any, out: str | Path, name: str = "trial",
+def log_trial(result: AttemptResult, scene: Scene, out: str | Path, name: str = "trial",
               every: int = 1, joints: np.ndarray | None = None,
               cube_quats: np.ndarray | None = None) -> Path:
     """Write ``out`` (.rrd) for an AttemptResult with its per-frame log; returns the path.
