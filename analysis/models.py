@@ -1,18 +1,11 @@
 """Mixed and ordinal models of the study (beyond the paired tests), per source.
 
-- **Duration per atomic movement**: a linear mixed model
-  ``per_atm ~ C(mapping) * C(task)`` with a random intercept per participant
-  (statsmodels ``MixedLM``, REML), fitted on the timed successes (``outcomes``). Reported:
-  fixed effects with standard errors, z, p and 95% CI; the participant variance; the
-  mapping effect averaged over tasks (a linear contrast with its Wald test).
-- **Likert answers**: per question a proportional-odds model ``answer ~ mapping``
-  (statsmodels ``OrderedModel``, logit link) on the 1-5 answers; the TPS-PM coefficient is
-  the log odds ratio of a higher answer under TPS-PM. Answers are pooled over participants
-  (OrderedModel has no random effects; the paired Wilcoxon in ``likert.json`` is the
-  within-subject test).
+:func:`mixed_model`: the linear mixed model ``per_atm ~ C(mapping) * C(task) + (1 | participant)``
+of s per atomic movement on the timed successes (statsmodels ``MixedLM``, REML);
+:func:`ordinal_models`: per Likert question a proportional-odds model ``answer ~ mapping``
+(``OrderedModel``, logit); :func:`models_section` writes both into ``models.json``.
 
-The paper's participants (dataset/participants p1-p5) have no Likert answers published
-(boxplots only): their ordinal section says so.
+Method: docs/study.md, *Statistics* (``models.json``).
 """
 
 from __future__ import annotations

@@ -1,17 +1,11 @@
 """Participants for 80 % power from the variance structure of the paper's own data.
 
-Per task, the linear mixed model ``per_atm ~ C(mapping) + (1 | participant)`` (statsmodels
-``MixedLM``, REML, as :func:`analysis.models.mixed_model`) on the paper's participants gives
-the participant variance σ²_u and the residual variance σ²_e of s per atomic movement. In
-the paired design the participant's intercept cancels, so a paired difference has SD
-σ_d = √(2 σ²_e) (overall, the mean over k tasks: √(2 σ²_e / k), from the model over all
-tasks). For each true TPS-PM − NA-PM effect δ given as input, the participants needed for
-the target power of the two-sided paired t-test at α follow from d_z = δ / σ_d through the
-noncentral t (statsmodels ``TTestPower``, :func:`analysis.sample_size.analytic_n`); the interval
-comes from σ_d's 95 % chi-square interval on the paired degrees of freedom (people − 1).
+Per task, the mixed model ``per_atm ~ C(mapping) + (1 | participant)`` on the paper's
+participants gives the residual variance, hence the SD of a paired difference; for each true
+TPS-PM − NA-PM effect (s per atomic movement) :func:`paper_power` gives the participants
+needed through the noncentral t, with an interval from the SD's chi-square interval.
 
-The assumption is the paper's: people vary as the paper's five did, and the true effect is
-whatever the reader sets, the paper's observed effect and its 95 % CI marked beside it.
+Method: docs/simulation.md, *Power analysis* ("Power from the paper's own variance structure").
 """
 
 from __future__ import annotations

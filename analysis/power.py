@@ -1,23 +1,12 @@
 """Simulation-based power analysis of the paired TPS-PM vs NA-PM comparison, per task.
 
 ``python -m analysis power --cohort DIR`` reads the participant folders that
-``python -m pipeline simulate cohort`` and ``simulate pool`` wrote and writes
-``power.csv``, ``power.json`` and ``summary.json`` (default ``reports/simulation``), and
-``paper_power.json`` from the paper's participants' variances (:mod:`analysis.paper_power`).
+``python -m pipeline simulate cohort`` and ``simulate pool`` wrote and writes ``power.csv``,
+``power.json``, ``summary.json`` and ``paper_power.json`` (default ``reports/simulation``).
+:func:`power_analysis` resamples studies of n participants from the pool (Wilson intervals)
+and gives the analytic n for the target power from the pool's d_z.
 
-The quantity is the study's: per participant, task and mapping, the duration of the timed
-success (:func:`analysis.stats.outcomes`; a task failed three times has none and drops out
-of that task's pairs), compared between the mappings with the paired t-test (two-sided,
-``alpha``; scipy's ``ttest_rel``, as in :mod:`analysis.stats`), and overall the
-participant's mean duration per atomic movement over the tasks completed with both mappings.
-
-A pool of simulated participants (the cohort plus more drawn from the same generator)
-stands for the population; a study of n participants is n of them drawn with replacement,
-``reps`` times per n; the power at n is the fraction of those studies whose test rejects
-(with a Wilson 95% interval). Resampling a finite pool understates the spread between
-people for n much larger than the pool, so the answer for 80% power is also given from the
-pool's standardised effect d_z through the noncentral t (``analytic_n``, statsmodels'
-solver, as in :func:`analysis.stats.power_analysis`).
+Method: docs/simulation.md, *Power analysis*.
 """
 
 from __future__ import annotations

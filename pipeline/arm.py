@@ -1,17 +1,11 @@
 """Human arm representation (paper §4.1): torso basis, u_rs, arm-length normalisation.
 
-From Kinect v2 joints (camera space, metres): right shoulder j_rs, right elbow j_re, right
-hand j_rh, left shoulder j_ls, shoulder centre j_sc (SpineShoulder) and spine centre j_sp
-(SpineMid)::
+:func:`arm_vector` maps Kinect v2 joints (camera space, metres; (25, 3) or (T, 25, 3)) to
+``u_rs = (j_rh - j_rs) . [h, v, n]`` (Eq. 4, metres; NaN when a needed joint is untracked);
+:func:`normalised_arm_vector` divides by the arm length (Eq. 5, NA-PM); :func:`mirror_h`
+negates the horizontal coordinate (the user mirrors an avatar, §4.2.3).
 
-    v = (j_sc - j_sp) / |.|      h = (j_ls - j_rs) / |.|      n = (h x v) / |.|
-    u_rs = (j_rh - j_rs) . [h, v, n]                                   (Eq. 4)
-    u_rs' = u_rs / (|j_re - j_rs| + |j_rh - j_re|)                     (Eq. 5, NA-PM)
-
-The dot products are taken exactly as the paper writes them (h and v are not forced to be
-orthogonal), which keeps u_rs invariant to any rigid motion of the whole body. ``mirror``
-(§4.2.3: the user mirrors an avatar) negates the horizontal coordinate, so that the
-user's right maps to the robot's left as in a mirror.
+Method: docs/mapping.md, *Arm representation*.
 """
 
 from __future__ import annotations

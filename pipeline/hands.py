@@ -1,20 +1,12 @@
 """Hand crops from depth frames, paper §5.1.
 
-The right hand joint is projected into the depth image; a square of side ``b = K / d``
-pixels (K = 60, d = depth at the hand in metres) centred on it is cut out; every pixel with a
-reading no further than ``T = 0.2 m`` behind the crop's closest reading becomes 1, the rest 0;
-the binary crop is resampled to 50 x 50.
+:func:`crop_hand` cuts the square of side ``b = K / d`` pixels around the projected right
+hand joint of a depth frame ((H, W) uint16 mm), keeps the readings within ``T`` metres behind
+its closest one and returns a binary (50, 50) crop (:class:`Crop`); :class:`CropConfig`
+holds ``k``, ``threshold_m``, ``size`` and ``depth_window``, :func:`focal_scale` the
+sensor's factor on ``K``.
 
-K is in Kinect v2 depth pixels (focal length 365 px). On a sensor with focal length f the
-crop uses ``K * f / f_KinectV2`` so that b covers the same metric size, ``K / f_KinectV2``
-metres at 1 m, on every sensor; on Kinect v2 the factor is exactly 1 and the paper's K stands.
-
-Two choices the paper leaves open, made here:
-- ``d(p_rh)`` is the median of the valid readings in the 5 x 5 pixels around the projected
-  joint, because a single pixel is often missing or a flying pixel on a real ToF sensor;
-- resampling is area averaging (shrinking) or bilinear (enlarging), re-binarised at 0.5, so
-  the crop stays binary whatever its size; parts of the square outside the image count as
-  "no reading".
+Method: docs/hand-dataset.md, *The crop*; docs/episode-format.md ("Resolution and the hand crop").
 """
 
 from __future__ import annotations

@@ -1,18 +1,11 @@
 """The hand-crop dataset (paper §5.1): one folder, written, read and hashed only here.
 
-A dataset folder holds::
+A folder holds ``frames.npy`` ((N, 50, 50) uint8 crops, 1 = hand), ``index.parquet`` (one
+row per crop, the columns of :data:`FEATURES`), ``info.json`` and ``ingest.json``.
+:func:`write_hands`, :func:`read_hands` (the one reader, which checks the files against
+``info.json``), :func:`dataset_hash` and :func:`make_info`.
 
-    frames.npy      (N, 50, 50) uint8 crops, 1 = hand (numpy .npy, memory-mappable)
-    index.parquet   one row per crop: the columns of FEATURES (row i describes frames[i])
-    info.json       the dataset's record: format and version, features (dtype, shape,
-                    units), the crop configuration, the source episodes with their SHA-256,
-                    frame counts and the dataset hash
-    ingest.json     the run report of ``python -m pipeline ingest`` (timing, damage)
-
-``info.json`` follows the manner of LeRobot's ``meta/info.json`` (a versioned record that
-declares every feature), so a reader checks the files against what they claim to be instead
-of guessing. The dataset hash (:func:`dataset_hash`) is the SHA-256 of the crops' bytes and
-of pandas' row hashes of the whole index, first 16 hex digits; model files record it.
+Method: docs/hand-dataset.md.
 """
 
 from __future__ import annotations

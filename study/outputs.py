@@ -1,21 +1,11 @@
 """What a command may write: output folders it owns, output files it may replace.
 
-Every command checks its outputs here before it writes anything:
+Every command checks its outputs here before it writes anything: :func:`claim_dir` for a
+folder (new, empty or marked by this project, :data:`MARKER`), :func:`claim_file` for a file
+(absent, or ``--force``); both refuse an output that is also an input and the protected roots
+(:func:`protected_roots`). :func:`mark_claimed` marks a claimed folder when a command ends.
 
-- :func:`claim_dir`: a folder output (``--out DIR``) must be new, empty, or marked as written
-  by this project (a marker file, :data:`MARKER`, names the commands that wrote into it). A
-  command that replaces the whole folder also requires that no other command's output is in
-  it. ``--force`` takes over an unmarked folder only when every entry in it is a file of the
-  command's own kind (its ``own`` patterns).
-- :func:`claim_file`: a file output (``--out FILE``) must not exist, or ``--force`` is given.
-- Always refused, ``--force`` or not: an output that is also an input (by real path), a
-  folder output that contains an input, the project's data roots (``dataset/recordings``,
-  ``dataset/participants``), the repository root, the home folder, ``/`` and any folder that
-  holds one of them.
-
-The marker is written together with the first file a command writes into a claimed folder
-(by :mod:`study.atomic`) and again when the command ends (:func:`mark_claimed`), so a killed
-run leaves a folder that the next run may use.
+Method: docs/make.md, *Outputs*.
 """
 
 from __future__ import annotations

@@ -1,21 +1,12 @@
 """Depth images as ROS drivers publish them -> (H, W) uint16 millimetres, 0 = no reading.
 
-``sensor_msgs/Image``: ``16UC1`` (mm, REP 118), ``32FC1`` (m, NaN/inf/<= 0 = no reading),
-``mono16`` (raw units times a depth unit: librealsense bags, 1 mm by default), either byte
-order (``is_bigendian``), rows padded to ``step``. ``sensor_msgs/CompressedImage`` in the
-``compressedDepth`` format of image_transport: a 12-byte ConfigHeader (int32 format,
-float32 depthParam[2]) and a PNG; the PNG holds millimetres for ``16UC1`` and quantised
-inverse depth for ``32FC1`` (``d = depthParam[0] / (v - depthParam[1])``, 0 = no reading).
-``compressedDepth`` with RVL (``16UC1; compressedDepth rvl``, ROS 2 image_transport_plugins):
-the same 12-byte header, then uint32 LE width and height, then the RVL stream
-(:func:`decode_rvl`). image_transport's plain ``compressed`` plugin with PNG for a 16-bit
-image (``16UC1; png compressed``, ``mono16; png compressed``): the PNG alone, no header.
-Readings beyond 65.535 m do not fit the episode's millimetres and count as no reading.
+:func:`image_to_mm` decodes ``sensor_msgs/Image`` (``16UC1``, ``32FC1``, ``mono16``),
+:func:`compressed_to_mm` ``sensor_msgs/CompressedImage`` (``compressedDepth`` PNG or RVL,
+:func:`decode_rvl`; plain PNG ``compressed``); :func:`intrinsics_from_info` and
+:func:`scaled_intrinsics` read a CameraInfo. Every decoder checks an image's size against
+:data:`pipeline.episode.MAX_SIDE` before it decodes.
 
-Every decoder checks an image's size before it decodes (at most
-:data:`pipeline.episode.MAX_SIDE` pixels a side, the reader's limit): a raw image's
-width, height and step against its data, a PNG's IHDR header against the limit (and the
-decoded image against its header).
+Method: docs/episode-format.md, *Depth as drivers write it* and *Refusals*.
 """
 
 from __future__ import annotations

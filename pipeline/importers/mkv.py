@@ -1,17 +1,11 @@
 """Azure Kinect recordings (k4arecorder Matroska) through PyAV.
 
-The depth track (title ``DEPTH``, codec tag ``b16g``) holds one raw frame per block:
-big-endian uint16 millimetres, 0 = no reading. Block times are microseconds after the
-recording's ``K4A_START_OFFSET_NS``; device time = block time + offset, the clock k4abt's
-``timestamp_usec`` uses. Intrinsics: the attached ``calibration.json`` (or a file given),
-made mode-specific as the Azure Kinect SDK does (``transformation_get_mode_specific_
-camera_calibration``): the raw parameters are normalised to the 1024 x 1024 sensor, the
-depth mode crops it.
+:func:`read_mkv_depth` demuxes the ``DEPTH`` track (``b16g``: big-endian uint16 mm, 0 = no
+reading) into :class:`MkvDepth` frames stamped in device time (the clock of k4abt's
+``timestamp_usec``); :func:`depth_intrinsics` makes the attached or given
+``calibration.json`` mode-specific. Sizes are checked before anything is decoded.
 
-Sizes are checked before anything is decoded: the track's width and height (at most
-:data:`pipeline.episode.MAX_SIDE` a side), each block's size against them, and the frames
-held together against the file's size (raw frames are stored as they are, so a track that
-decodes to more than the file holds is not a k4arecorder recording).
+Method: docs/episode-format.md, *Per sensor*, *Time* and *Refusals*.
 """
 
 from __future__ import annotations

@@ -1,24 +1,12 @@
 """Is the body this recording's body? Checked before anything is written.
 
-An episode in which no frame has a tracked body is refused. With depth, the body's right
-hand joint (the joint the hand crop is cut at, :data:`pipeline.hands.HAND`) is projected
-into the depth image and compared with the depth there (the median of the crop's
-``depth_window`` patch, :func:`pipeline.hands.hand_depth_m`): a body of another camera, of
-another recording or shifted in time puts the joint where the depth is something else. The
-import is refused, naming the median distance, when
+:func:`check_has_body` refuses an episode with no tracked body; :func:`check_body_depth`
+compares the right hand joint's depth with the depth image at its pixel on a few evenly
+spread frames and refuses the import (:class:`Plausibility` holds the result) when the joint
+falls outside the image too often or the median disagreement exceeds
+:data:`MAX_MEDIAN_DISAGREEMENT_M`. ``--force-body`` imports anyway.
 
-- the hand joint projects inside the image in fewer than :data:`MIN_INSIDE` of the frames
-  with a tracked body, or
-- the median of ``|z_hand - depth at its pixel|`` over the checked frames is above
-  :data:`MAX_MEDIAN_DISAGREEMENT_M`.
-
-The joint sits inside the hand, a few centimetres behind the surface the depth camera sees
-(2-5 cm); 0.3 m is about a forearm: a hand held in front of the body is still within it, a
-hand that lands on the wall behind the person is not. At most :data:`MAX_CHECKED_FRAMES`
-frames, evenly spread over the frames whose hand is inside the image, are compared (the
-decoded frames are kept for the writer, so nothing is decoded twice; fewer where 24 frames
-would hold more than :data:`MAX_CHECKED_BYTES`). ``--force-body``
-imports anyway.
+Method: docs/episode-format.md, *What the import checks*.
 """
 
 from __future__ import annotations

@@ -1,30 +1,11 @@
 """A ROS 2 graph over DDS without a ROS install: Cyclone DDS (the ``cyclonedds`` binding).
 
-A ROS 2 node (rmw_cyclonedds, rmw_fastrtps) talks plain DDS with two conventions, both
-applied here:
+ROS 2's name mangling (:func:`dds_topic`, :func:`dds_type`) and classic CDR payloads as
+rosbags serialises them; :class:`RawWriter` and :class:`RawReader` move CDR bytes past the
+binding's Python serialiser; :func:`config_xml` and :func:`pin_sockets` keep the traffic on
+one interface; :class:`Graph` is a participant with its readers and writers.
 
-- names: the ROS topic ``/a/b`` is the DDS topic ``rt/a/b``; the ROS type
-  ``pkg/msg/Name`` is the DDS type ``pkg::msg::dds_::Name_`` (:func:`dds_topic`,
-  :func:`dds_type`);
-- payload: the sample is the message's classic CDR (XCDR1, little endian, 4-byte
-  encapsulation header ``00 01 00 00``), exactly what ``rosbags`` serialises and what a
-  ROS 2 bag stores.
-
-**The fast path.** The binding serialises an ``IdlStruct`` in Python, field by field: a
-512 x 424 depth image as ``sequence[uint8]`` costs about 48 ms. Its writer, though, hands
-the C library whatever bytes ``serialize()`` returns, and its reader returns the received
-bytes before deserialising them. So each ROS type is declared once as an ``IdlStruct``
-(generated from rosbags' own field definitions, so the topic carries the right type name
-and a well-formed XTypes type object), and the samples bypass the Python serialiser:
-:class:`RawWriter` writes CDR built by rosbags (a depth frame in well under 1 ms, the bytes
-of the ``uint8[]`` copied once), :class:`RawReader` takes the received CDR for rosbags to
-decode (the image data a view, not a Python list).
-
-**Network.** :func:`config_xml` selects one interface (127.0.0.1 by default), turns
-multicast off and discovers peers by unicast (``Peers``); participant indices are
-allocated automatically, so several processes on one host find each other. Cyclone DDS
-still binds its unicast receive sockets to the wildcard address; :func:`pin_sockets` ties
-them to the interface's device (``lo``), so nothing from another network reaches them.
+Method: docs/teleop.md, *DDS configuration*.
 """
 
 from __future__ import annotations

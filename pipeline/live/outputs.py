@@ -1,24 +1,11 @@
 """The loop's output as ROS 2 messages on the graph (besides the bag): a loop sink.
 
-Per frame, stamped with the input frame's stamp (as in the bag), on configurable topics
-(:class:`LiveTopics`; docs/teleop.md, "Running live"):
+:class:`DdsSink` publishes per frame, on the topics of :class:`LiveTopics`, the gripper
+target (PoseStamped, metres), the arm's joint trajectory (gripper-down IK, one point), the
+finger command (``finger_joint`` rad, 0.0 open, 0.8 closed) and the flags; a hold step
+publishes the flags only. :class:`LiveBagWriter` also logs the robot's joint states.
 
-- gripper target, ``geometry_msgs/PoseStamped`` (the bag's ``/teleop/gripper_target``
-  message, byte for byte), once a target exists;
-- arm joint target, ``trajectory_msgs/JointTrajectory`` with one point: the robot model's
-  gripper-down IK of the target (:meth:`pipeline.robot.kinematics.VP6242.down_ik`), joints
-  ``joint1..joint6``, ``time_from_start`` one frame interval and a zero header stamp ("start
-  on receipt", as joint_trajectory_controller reads it); none when the IK has no solution;
-- finger command, ``std_msgs/Float64MultiArray`` ``[position]`` (a ros2_control
-  forward_command_controller's ``~/commands``) and ``sensor_msgs/JointState`` (the bag's
-  ``/teleop/gripper_command``): ``finger_joint`` rad, 0.0 open, 0.8 closed;
-- flags, ``std_msgs/UInt8`` (:class:`pipeline.teleop.safety.Flag` bits).
-
-A hold step (no frame for the hold timeout) publishes the flags only (``NO_INPUT`` with the
-holds): nothing new is commanded, so the controllers keep the last command.
-
-The robot's ``sensor_msgs/JointState`` (``/joint_states``), when published, is logged in
-the bag beside the commands (:class:`LiveBagWriter`).
+Method: docs/teleop.md, *The robot side* and *Live safety and latency*.
 """
 
 from __future__ import annotations

@@ -1,18 +1,12 @@
 """Play a recording onto a ROS 2 graph over DDS, as ``ros2 bag play`` does, without ROS.
 
 ``python -m pipeline play EPISODE.mcap|BAG... [--rate 1.0] [--loop] [--domain-id N]``
-publishes every topic of an episode or of the bags ``pipeline import`` reads (ROS 2 .mcap,
-.db3, a bag folder; ROS 1 .bag files, merged by topic) with its original topic name and
-type, paced by the messages' log times. ROS 2 messages go out as the stored CDR bytes; ROS 1
-messages are converted to ROS 2 CDR by rosbags' bag converter (``std_msgs/Header`` loses
-``seq``). ``--body FILE`` also publishes a body file that import reads (Kinect v2 JSON, NTU
-.skeleton, k4abt JSON) as a ``geometry_msgs/PoseArray`` in our joint order, its stamps
-aligned with the depth stream as import aligns them (``--body-time-offset``).
+publishes every topic of an episode or of the bags ``pipeline import`` reads with its
+original name and type, paced by the log times, and ``--body FILE`` a body file as a
+PoseArray aligned with the depth stream (:class:`Player`). Writers are reliable; CameraInfo
+topics are also latched (transient local), so a late subscriber still gets the camera info.
 
-Writers are reliable (as ``ros2 bag play``'s default); CameraInfo topics are also latched
-(transient local), so a subscriber that joins after the recording's single camera info
-still gets it. ``--wait-subscribers S`` waits up to S seconds for subscribers before the
-first message (the DDS network: docs/teleop.md).
+Method: docs/teleop.md, *Running live*.
 """
 
 from __future__ import annotations

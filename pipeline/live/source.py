@@ -1,30 +1,12 @@
 """A live frame source: depth, camera info and a body stream from a ROS 2 graph over DDS.
 
-:class:`LiveSource` implements :class:`pipeline.teleop.sources.FrameSource` (docs/teleop.md)
-with exactly the code ``python -m pipeline import`` runs on a bag:
+:class:`LiveSource` implements :class:`pipeline.teleop.sources.FrameSource` with the code
+``python -m pipeline import`` runs on a bag: topics chosen by the import's rules
+(:class:`GraphTopics`), decoded by its decoders, each depth frame matched to the body frame
+of the nearest stamp. It yields ``NoFrame`` after the hold timeout, stops cleanly after the
+timeout and refuses what it cannot read before the first frame.
 
-- topics: the graph's publications stand in for a bag's topic list, and the import's
-  :class:`pipeline.importers.bags.Bag` chooses them (``depth_topic``, ``by_type``): a named
-  topic is checked to exist with a supported type; an unnamed one is the one topic of its
-  type (the depth stream by its first message's encoding, the camera info nearest the depth
-  topic, the body a MarkerArray or a PoseArray), or one line naming the candidates;
-- decoding: :func:`pipeline.importers.depth.image_to_mm` / ``compressed_to_mm``,
-  ``intrinsics_from_info`` / ``scaled_intrinsics``; bodies through
-  :func:`pipeline.importers.bodies.marker_arrays` (Azure Kinect / Orbbec driver markers,
-  k4abt joint table) or ``pose_arrays`` (already in the episode's joint order);
-- matching: each depth frame takes the body frame with the nearest header stamp within half
-  the frame period (:func:`pipeline.importers.matching.nearest`), else NaN joints ("not
-  tracked"). A depth frame is handed on as soon as that is decided: a body frame at or after
-  its stamp has arrived, or ``body_wait_s`` has passed.
-
-No depth frame for ``hold_timeout_s``: a :class:`~pipeline.teleop.sources.NoFrame` every
-frame interval (the loop holds the robot and flags ``NO_INPUT``); for ``timeout_s``: a
-clean stop (:class:`~pipeline.teleop.sources.SourceStopped`). Each frame's transport (the
-depth message's DDS source time to its arrival) is the source's own latency column.
-
-Everything that can be refused is refused before the first frame: a missing topic, a
-camera info that never arrives (one line naming the topic), a depth encoding the decoders
-do not support (the first depth frame is decoded in the constructor).
+Method: docs/teleop.md, *Running live* ("One code path for a bag and for the wire").
 """
 
 from __future__ import annotations

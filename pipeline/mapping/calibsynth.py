@@ -1,20 +1,12 @@
 """Generate synthetic TPS-PM calibration sessions for the default synthetic participants.
 
-Each participant (``sample_people`` with the ``synth`` section's n_people and seed) performs
-the paper's procedure (§4.2.3): an arm stretch for NA-PM, then the 16 keyposes in order,
-each prompted on ``/calibration/keypose`` while the skeleton stream is recorded. A person's
-keyposes are the author's published ones (``data/author_person.csv``) scaled by the
-person's comfortable reach over the author's largest keypose distance, with the person's
-limited reach across the body (``left_reach``), a personal height and depth habit and a
-little per-keypose variation. The user mirrors the avatar, so the recorded hand is the
-mirror image of the keypose when the interface mirrors.
+:func:`synthesize` (``python -m pipeline calibration-synth``) writes, per participant of the
+``synth`` section, calibration attempts following the paper's procedure (§4.2.3: an arm
+stretch, then the 16 keyposes), each with a seeded planted mistake (``swap``, ``lazy``,
+``jitter``, ``brief``) until a clean one, and the hand-prompt recordings
+(:func:`generate_hand_prompts`); the ground truth is in the metadata and the manifest.
 
-Attempts: a participant's attempt has a mistake with ``mistake_probability`` (seeded per
-participant), drawn from: ``swap`` (two neighbouring keyposes performed in each other's
-place), ``lazy`` (several keyposes reached only part of the way), ``jitter`` (a tracker
-several times noisier than usual) and ``brief`` (one prompt cut short, so the pose is held
-too briefly). Attempts follow until a clean one, at most ``max_attempts`` (the last is
-always clean); the ground truth is in each file's metadata and in the manifest.
+Method: docs/mapping.md, *Synthetic sessions*.
 """
 
 from __future__ import annotations

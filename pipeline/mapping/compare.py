@@ -1,19 +1,12 @@
 """Measure NA-PM against TPS-PM on the same users: coverage, projection, local gain.
 
-For each participant with an accepted map, the user's hand space is the convex hull of
-their 16 keyposes (the paper puts the keyposes on the boundary of the user's working
-space). Both maps send it to the robot, and we measure:
+:func:`compare_maps` (``python -m pipeline mapping-compare``) sends a hand grid in the convex
+hull of each accepted participant's keyposes through both maps (:func:`compare_one`) and
+measures workspace coverage, the fraction of targets projected onto the workspace boundary,
+and the Jacobian's singular values (robot m per hand m) at the hull's centre and boundary;
+:func:`summarise`, :func:`markdown` and :func:`figure` write the results.
 
-- ``workspace_coverage``: fraction of the robot workspace's cells (``coverage_voxel_m``)
-  that some hand pose of a regular grid in the hull reaches without projection;
-- ``projected_fraction``: fraction of hand poses whose target lies farther than
-  ``projection_tolerance_m`` outside the workspace and must be projected onto its boundary
-  (overall, in the hull's centre and in its boundary shell; ``projected_fraction_any``
-  counts every target outside, ``mean_projection_m`` is the mean distance moved);
-- local gain: singular values of the map's Jacobian (robot metres per hand metre) at hand
-  poses in the hull's centre (gauge <= ``centre_fraction``) and near its boundary (gauge
-  >= ``boundary_fraction``), medians. A projected pose has gain 0 along the boundary
-  normal: ``sigma_min_eff_boundary`` is the mean smallest gain with those counted as 0.
+Method: docs/mapping.md, *NA-PM vs TPS-PM*.
 """
 
 from __future__ import annotations

@@ -1,19 +1,11 @@
 """Automatic calibration QA: accept or reject a user's 16 keyposes, with reasons.
 
-The paper's supervisor rejected calibrations whose hand positions had "two or more vertices
-being too close together or in an unexpected relative position" (§7.2). The checks:
+:class:`CalibrationQA` fits the keyposes (m, 3) against the robot's and sets ``accepted_``,
+``reasons_`` (:class:`Reason`: code, one-line message, keyposes) and ``metrics_``; the codes
+are the holds, ``too_close``, ``placement``, ``fold_over``, ``bending``, ``lazy_arm`` and
+``degenerate``.
 
-- holds: each hold long enough, still enough and tracked (when a session is given);
-- ``too_close``: two keyposes nearer than ``min_separation_m``, or much nearer than the
-  other pairs relative to their robot counterparts;
-- ``placement``: for each keypose and its nearest robot keyposes, the direction between the
-  user keyposes, sent through the least-squares affine fit, must point the way the robot
-  direction points (cosine >= ``min_neighbour_cos``); a swapped pair fails this;
-- ``fold_over``: det J of the fitted TPS must stay above ``min_det_ratio`` times the det of
-  its affine part everywhere inside the user's keypose hull (det J <= 0 folds space over);
-- ``bending``: the non-affine displacement must stay in proportion to the affine spread;
-- ``lazy_arm``: the keyposes must spread over a fair fraction of the arm length (only when
-  the arm length is known).
+Method: docs/mapping.md, *Automatic QA*.
 """
 
 from __future__ import annotations

@@ -1,21 +1,12 @@
 """3-D thin-plate spline (paper §4.2.2) as a scikit-learn style estimator.
 
-The map is ``f(x) = [1, x] D + sum_i w_i U(|x - x_i|)`` with ``M^T w = 0`` (paper Eq. 8),
-fitted in closed form from the block system ``[[K + s*lambda*I, M], [M^T, 0]]`` where
-``K_ij = U(|x_i - x_j|)``. Two radial kernels:
+:class:`ThinPlateSpline` (``kernel="r"`` or ``"r2logr"``, ``smoothing``) fits sources X
+(m, 3) to targets Y (m, 3) in closed form and offers ``predict`` ((n, 3) -> (n, 3)),
+``predict_one`` (the live loop's single point), the analytic ``jacobian`` (n, 3, 3), the
+affine and non-affine parts and the bending energy; it equals
+``scipy.interpolate.RBFInterpolator`` with ``degree=1``.
 
-- ``"r"``: U(r) = r, the fundamental solution of the biharmonic operator in R^3, so the map
-  minimises the 3-D bending energy (Duchon 1977); the default.
-- ``"r2logr"``: U(r) = r^2 log r, Bookstein's 2-D kernel (Bookstein 1989), which many 3-D
-  implementations use (including the paper's published code).
-
-Numerics follow ``scipy.interpolate.RBFInterpolator``: the kernel is used with the sign that
-makes it conditionally positive definite (phi = -r, phi = r^2 log r), smoothing is added to
-the diagonal of that matrix, and the polynomial columns are shifted and scaled before the
-solve for conditioning. The result therefore equals scipy's with ``kernel="linear"`` /
-``"thin_plate_spline"`` and ``degree=1``; it is reimplemented here to expose the affine and
-non-affine parts, the analytic Jacobian and the bending energy, and to predict one point in
-about half the time of a scipy call (the live teleoperation loop calls it every frame).
+Method: docs/mapping.md, *Thin-plate spline*.
 """
 
 from __future__ import annotations

@@ -1,18 +1,11 @@
 """Profiles are data: one JSON file per profile (``quick.json``, ``paper.json``).
 
-Each top-level key is a stage section (``synth``, ``classifier``, ``mapping``, ...); a
-stage reads only its own section and turns it into its configuration dataclass.
+:func:`load_profile` reads one, :func:`check_profile` checks every section,
+:func:`build_config` turns a stage's section into its frozen configuration dataclass
+(validated with ``pydantic.TypeAdapter``; an unknown key or a value out of range is one
+:class:`UserError` line naming its path).
 
-Every section is checked against a schema before a stage sees it: types, ranges and the
-names of its settings (an unknown key is refused at every level). The schemas are the
-stages' own frozen configuration dataclasses, whose fields carry their ranges as
-``Annotated[..., annotated_types.Interval(...)]`` metadata; :func:`build_config` validates a
-section with ``pydantic.TypeAdapter`` over that dataclass. Pydantic, because the typed
-dataclasses already exist: a ``TypeAdapter`` validates them as they are, nested sections
-included, without a second schema to keep in step, and reports every failure with its
-path (``ingest.size``), which becomes one :class:`UserError` line. The ranges use
-``annotated_types`` (what ``pydantic.Field(ge=...)`` compiles to) so that the modules that
-only define a dataclass do not import pydantic; it is imported when a section is checked.
+Method: docs/make.md, *Profiles*.
 """
 
 from __future__ import annotations

@@ -1,16 +1,11 @@
 """The robot workspace of the study: the volume the robot keyposes bound, gripper down.
 
-The paper chose its 16 robot keyposes on the boundary of the robot workspace, 8 per height
-(§4.2.3). ``shape="loft"`` reads them that way: two rings of 8 in order, one at each height,
-and the workspace is the solid swept by the ring as it is interpolated linearly from the
-lower to the upper one (an annular-sector "semicylinder" for the default keyposes).
-``shape="hull"`` takes their convex hull instead, for keyposes of any other layout. Either
-is intersected with the positions the VP6242 reaches with the gripper pointing down.
+:class:`RobotWorkspace` (``shape="loft"``: the two rings of 8 keyposes swept between their
+heights; ``"hull"``: their convex hull; either intersected with the VP6242's gripper-down
+reach) answers ``contains``, ``project`` (onto the boundary, robot base frame, metres) and
+``coverage``; :func:`default_workspace` is the one of the author's keyposes.
 
-Projection onto the workspace (NA-PM targets that fall outside, §4.2.1) finds the nearest
-interior point of a regular grid (spacing ``spacing`` m) and then bisects the segment to
-the query point for the boundary, so the result lies on the boundary to within 1e-6 m and
-is the exact nearest point to within about one grid spacing.
+Method: docs/mapping.md, *Robot*.
 """
 
 from __future__ import annotations

@@ -1,25 +1,13 @@
 """The simulated study: calibrate each participant, run both mappings' sessions, write folders.
 
-Per participant (deterministic for the cohort seed and the participant, whatever the number
-of worker processes):
+Per participant (:func:`run_participant`, deterministic for the cohort seed and the
+participant): calibration as in the paper (synthetic sessions, the real QA and fit, redone
+until accepted), the hand bank, both mappings' sessions in counterbalanced order, the Likert
+answers; :func:`draw_cohort` replaces excluded participants. :func:`write_cohort` writes
+``participants/<id>/`` (the study's schema, source "simulated"), ``records/<id>.json``,
+``maps/<id>.json`` and ``cohort.json``.
 
-1. **Calibration** as in the paper (§7.2): synthetic calibration sessions of the
-   participant's body with the mistakes real users make (``pipeline.mapping.calibsynth``),
-   judged by the real automatic QA and fitted (``pipeline.mapping.fit_maps``); a rejected
-   attempt is redone, the first accepted one is used. A participant with no accepted
-   calibration is excluded and the next one drawn (recorded in ``cohort.json``).
-2. **Hand bank**: their grab-and-release sequences rendered and classified by the trained
-   classifier (:mod:`pipeline.simulate.gripper`).
-3. **Sessions**: both mappings in counterbalanced order (even-numbered participants NA-PM
-   first, odd TPS-PM first), each after ``playground_s`` of free practice; the five tasks in
-   order, at most three attempts each.
-4. **Likert** answers from the response model (:mod:`pipeline.simulate.likert`).
-
-Outputs (``--out``, default ``dataset/derived/simulated``): ``participants/<id>/`` in the
-study's participant-folder schema with source "simulated" (written with
-``study.folders.write_participant``), ``records/<id>.json`` (every attempt, the
-calibration verdicts, bank statistics, Likert inputs), ``maps/<id>.json`` (the accepted
-map file) and ``cohort.json`` (the run: configuration, cohort, exclusions).
+Method: docs/simulation.md, *Cohort and calibration*.
 """
 
 from __future__ import annotations

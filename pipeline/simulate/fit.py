@@ -1,54 +1,13 @@
 """Fit the participant model on one mapping's timings of the paper, predict the other's.
 
-**Data.** The paper's participants p1-p5 (``dataset/participants``): per task and mapping the
-median of the timed successes divided by the task's minimal atomic movements (the Table 4
-row printed as "mean/atm" is median/atm, docs/study.md), and the failed attempts.
+The free parameters θ (``time``, ``noise``, ``jitter``, ``tol``, ``affine``, ``learn``,
+``spread``) multiply every simulated participant's traits; each grid point's :class:`Pool`
+runs a mapping's session, and :func:`fit_and_predict` takes the θ of highest synthetic log
+likelihood of the paper's median s/atm, between-person spread and failed attempts (Wood
+2010) and predicts the other mapping, judged by the hit rule (:func:`median_half_width`);
+:func:`model_says` gives the power and boundary effect it implies. The joint fit: :mod:`.loto`.
 
-**Free parameters** θ, multipliers of every simulated participant's traits
-(:class:`~pipeline.synth.participants.MotorTraits`), the same for everyone except
-``spread``, which widens the spread between people beyond the generator's:
-
-- ``time``: movement time and pauses (Fitts intercept and slope, planning, reaction,
-  checking, gripper check);
-- ``noise``: motor and perceptual noise (signal-dependent noise, judging the gripper);
-- ``jitter``: the skeleton tracker's jitter of their hand (tied to ``noise`` when the
-  profile's axis is empty). How much of it reaches the gripper depends on parts of the
-  paper's set-up that are not measured (their distance from the Kinect, their robot's
-  servo), and in the physics world it decides most failed grasps (docs/simulation.md), so
-  the data decide it with the rest;
-- ``tol``: correction behaviour (the tolerance the participant insists on before acting);
-- ``affine``: how far the internal model starts from the exact map (1 - alpha0, so 0 is
-  an exact model from the start and 1 the generator's affine guess); with ``learn``: the
-  learning time constant. NA-PM is affine inside the workspace, so these two do not act on
-  NA-PM and are fixed at 1 when fitting it (the prediction of TPS-PM then carries the
-  model's own assumption); they are fitted when fitting TPS-PM (the data decide the
-  TPS-PM penalty);
-- ``spread``: how much people differ in pace beyond the generator's spread: each person's
-  time traits are multiplied by their own factor exp(spread z), z ~ N(0, 1) from their
-  body's seed (:func:`pace_factor`). The paper's five people differ by up to 2.5x in
-  s/atm, the generator's by far less (docs/simulation.md).
-
-**Method** (simulation-based synthetic likelihood, Wood 2010, on a grid): for each θ of the
-grid, a pool of ``pool`` simulated participants runs the fitted mapping's session (ideal
-hand-state source, no classifier errors; the profile's task world); ``cohorts`` cohorts of 5
-are resampled from the pool; per task the mean and std of the cohort's median/atm give a
-Gaussian likelihood of the paper's five values, the same of the cohorts' between-person
-log-SD (:func:`cohort_log_sds`) of the paper's five people's log-SD per task, and the pool's
-failed fraction of attempts
-(over the tasks, with a Jeffreys prior) a binomial likelihood of the paper's failed attempts
-of that mapping. The grid point of highest summed log likelihood is θ̂ (no hand-tuning).
-``world`` picks the task world of the fit (the profile's trial world when unset).
-**Prediction**: the same pool at θ̂ runs the other mapping; per task
-the 2.5-97.5 % interval of the cohorts' median/atm; a hit is the paper's value inside the
-interval with the interval no wider than that of a 5-person median drawn from a population
-with the paper's own between-person spread (:func:`median_half_width`): a model as varied
-as the paper's people can meet it, a vague one cannot. The joint fit on both mappings and
-its leave-one-task-out test are :mod:`pipeline.simulate.loto`.
-
-**What the model says** (fit on NA-PM): the paired power per task for the paper's design
-(participants for 80 % power from the pool's d_z, noncentral t) and the effect of the
-per-user TPS on the boundary targets (task 5, region D) versus the central ones (tasks 1, 2,
-4), as TPS-PM minus NA-PM in s per atomic movement.
+Method: docs/simulation.md, *Fitting the participant model to the paper*.
 """
 
 from __future__ import annotations

@@ -1,22 +1,12 @@
 """Grab and release by hand closure, seen through the project's streaming classifier.
 
-The gripper of a simulated trial follows P(closed) of the trained classifier through the
-teleop loop's gripper state machine (hysteresis + debounce, ``pipeline.gripper_command``).
-Rendering a depth frame per trial frame would cost most of the simulation, so each
-participant's hand is recorded once, as in the paper's dataset but in the teleoperation
-pose: a **bank** of their own grab-and-release sequences, rendered with the synthetic body
-and sensor, cut with ``pipeline.hands.crop_hand`` (:mod:`pipeline.synth.handbank`), classified
-frame by frame with :class:`pipeline.classify.StreamingClassifier` exactly as the teleop loop does
-(reset after a lost crop). A trial then **replays** it: when the participant closes the hand,
-one of their recorded closing transitions is played (its true closure drives the hand-centre
-shift, its P(closed) drives the gripper), followed by the recorded closed hold, and so on;
-when a recorded hold runs out, play continues at a random point of another hold of the same
-state. The classifier's delay, its flicker and its misses on this participant's hand are
-therefore the real ones, at the cost of joining recorded pieces.
+:func:`record_bank` renders, crops and classifies a bank of each participant's own
+grab-and-release sequences once (:class:`HandBank`); :class:`ReplayHandState` replays its
+transitions and holds in a trial, so the classifier's delay, flicker and misses on that hand
+drive the gripper; :class:`IdealHandState` is the perfect reader. :func:`closure_shift`
+measures the hand-centre shift as the fingers curl (§7.3).
 
-The hand-centre shift: the tracker's HandRight joint is the hand's centroid, which moves
-towards the wrist as the fingers curl (§7.3); :func:`closure_shift` measures it on the
-participant's body model.
+Method: docs/simulation.md, *The signal chain* ("Hand state", "Hand-centre shift").
 """
 
 from __future__ import annotations

@@ -1,27 +1,12 @@
 """Simulated Likert answers: an explicit response model driven by measured quantities.
 
-SIMULATED ANSWERS, NOT OPINIONS. The paper asked after each mapping's session (§7.2):
-Q1 "How smooth was the movement of the robotic arm during control?" (1-5, 5 = smooth) and
-Q2 "How difficult was the movement near the workspace boundaries?" (1-5, 5 = difficult).
-A simulated participant has no opinion; this module turns quantities measured on their own
-trials into answers with a stated, adjustable rule:
+SIMULATED ANSWERS, NOT OPINIONS. :func:`session_measures` measures, on a participant's own
+trials of a mapping, the variation of the map's local gain (:func:`local_gain`) along their
+hand paths (Q1, smoothness) and the corrections, arm stretch and clamped frames near the
+workspace boundary (Q2, difficulty); :func:`answers` turns them into 1-5 answers with the
+stated coefficients of :class:`LikertConfig`, a response-style bias and noise.
 
-- **Q1** from the variation of the map's gain along the participant's own hand paths, the
-  paper's explanation of why TPS-PM felt less smooth (§7.3: "variations in the magnitude
-  of the gradient of the mapping function"): at every moving frame, the local gain g = mean
-  singular value of the map's Jacobian (finite differences, before the workspace clamp,
-  which Q2 covers); ``gain_cv`` = std(g) / mean(g) over the session.
-  Q1 = 5 - q1_per_cv * gain_cv + bias + noise.
-- **Q2** from the work near the boundary: over the planned movements whose target lies
-  within ``boundary_m`` of the workspace edge (horizontally), the mean number of corrective
-  sub-movements each needed, the mean arm stretch beyond comfort during them, and the
-  fraction of the session's frames the safety gate held the gripper at the side edge (the
-  target moved horizontally by the clamp; the workspace floor at the table is not counted).
-  Q2 = 1 + q2_per_correction * corrections + q2_per_stretch * stretch
-  + q2_per_clamped * clamped + bias + noise.
-
-bias: the participant's response style, N(0, response_sd), one draw per question (the same
-for both mappings); noise: N(0, answer_sd) per answer. Rounded, clipped to 1-5.
+Method: docs/simulation.md, *Simulated Likert answers*.
 """
 
 from __future__ import annotations

@@ -1,22 +1,12 @@
 """The participant model fitted on both mappings jointly, and its leave-one-task-out test.
 
-**Joint fit**: θ of the TPS-PM grid (:func:`pipeline.simulate.fit._grid`; ``affine`` and
-``learn`` act on TPS-PM only, :func:`~pipeline.simulate.fit.acting`) ranked by the summed
-synthetic log likelihood of both mappings' paper timings and between-person spreads and the
-binomial likelihood of their failed attempts, over a set of tasks.
+:func:`joint_fit` ranks θ of the TPS-PM grid by the summed likelihood of both mappings' paper
+timings, spreads and failures; :func:`leave_one_task_out` fits on four tasks and predicts the
+fifth's paired TPS-PM − NA-PM difference (s/atm), judged against
+:func:`difference_half_width`; :func:`failures_by_task` compares failed attempts per task.
 
-**Leave one task out**: for each task k, θ̂ is fitted on the other four tasks of both
-mappings (task k's paper values are never read), and the pool at θ̂ predicts task k's NA-PM
-and TPS-PM median/atm and their paired difference: per resampled cohort of 5 (the same
-people under both mappings) the median over people of TPS-PM − NA-PM s/atm, 2.5-97.5 %.
-A hit: the paper's paired difference inside that interval, with the interval no wider
-than a 5-person median of the difference at the paper's own spread of it
-(:func:`difference_half_width`). This is the test in which the data can decide a mechanism
-that acts on one mapping only (the tracker's jitter through the TPS maps' steeper gain).
-
-**Failures per task**: per task and mapping, the pool's failed attempts with a Wilson 95 %
-interval of the fraction, and the 95 % interval of the failed attempts of a 5-person study
-(cohorts resampled from the pool), against the paper's count.
+Method: docs/simulation.md, *Fitting the participant model to the paper* ("Joint fit and
+leave one task out", "Failures per task").
 """
 
 from __future__ import annotations

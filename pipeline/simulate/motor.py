@@ -1,28 +1,12 @@
 """The motor model: reaching movements in the user's arm space, planned through the map.
 
-A participant wants the gripper at a robot-space target r*. They move their hand towards the
-hand position they *believe* maps to r* under the mapping in use, found by inverting their
-internal model of the map numerically (damped Gauss-Newton, finite differences, inside their
-reachable set). The internal model is anchored at what they see (the gripper at r0 while the
-hand is at u0) and blends the true map with an affine guess::
+:class:`Belief` is the participant's internal model of the map, the true map blended with an
+affine guess (:func:`affine_gain`) and anchored at what they see, inverted numerically to
+plan; :func:`hand_path` builds a movement's minimum-jerk legs (:func:`min_jerk`) of
+Fitts-like duration (:func:`fitts_duration`) with signal-dependent noise. Hand positions are
+arm vectors u_rs in metres, targets robot base frame metres.
 
-    f_b(u) = r0 + alpha (f(u) - f(u0)) + (1 - alpha) A (u - u0)
-
-with A the least-squares linear gain of the map over the participant's comfortable arm
-space: alpha = 1 is an exact internal model, alpha = 0 a participant who only knows "the
-robot follows my hand with this gain" (exact for an affine map like NA-PM away from the
-workspace edge, wrong where a TPS bends). alpha grows with practice
-(:meth:`SimParticipant.alpha`).
-
-Each (sub-)movement is minimum-jerk (Flash & Hogan 1985) along the planned hand path, leg
-by leg through its via points, each leg of Fitts-like duration ``a + b log2(1 + D / W)``
-(robot-space distance D, tolerance W), slower when the arm is stretched beyond comfort.
-Signal-dependent noise (Harris & Wolpert 1998): the hand's deviation is a random walk on
-the "noise clock" ``integral |v|^2 dt``, so the endpoint std is
-``sdn * sqrt(integral |v|^2 dt)`` (more for faster and longer movements), 1.0 along and
-0.7 across the direction of motion, and grows with the stretch. Corrective sub-movements
-(:mod:`pipeline.simulate.trial`) re-plan from what is seen until the gripper is inside the
-tolerance.
+Method: docs/simulation.md, *Motor model*.
 """
 
 from __future__ import annotations

@@ -1,30 +1,11 @@
 """The physical state of one task attempt: cubes, platform or hoop, and the gripper.
 
-Stepped once per frame (30 Hz) with the robot's gripper position (TCP, the point between
-the finger pads, robot base frame, metres) and the commanded gripper state. The rules,
-coarse on purpose (a geometric model, not a physics engine):
+:class:`World` is stepped once per frame (30 Hz) with the robot's TCP (the point between the
+finger pads, robot base frame, metres) and the commanded gripper state, and applies coarse
+geometric rules (supports, grasp, drops, failures; :class:`PhysicsConfig`); it reports
+:class:`Event` records and the queries of :class:`WorldQueries`.
 
-- **Supports.** The TCP cannot go below what is under the fingers or the carried cube
-  (table, a cube, the platform's top): the robot is stopped by the contact.
-- **Fingers.** The gripper points down with its fingers closing along the robot's x axis
-  (towards and away from the robot). The 2F-85 gap moves towards 0 (closed) or its 85 mm
-  stroke (open) at a constant finger speed. A cube between the open fingers is grasped when
-  they reach it if the TCP is within ``grasp_tol_y`` of its centre along the pads and
-  ``grasp_tol_z`` vertically; otherwise it slips and is pushed under the TCP. A held cube
-  is released when the fingers open ``release_slack`` beyond its width.
-- **Drops.** A released cube falls onto what is below its centre: into the hoop if its
-  footprint clears the rim or its centre is inside the rim (else it bounces off
-  outwards), onto the platform's top or another cube if its centre of mass is over that
-  face (else it topples off that side), else onto the table with a scatter that grows with
-  the drop height.
-- **Failures** (paper §7.2, unrecoverable without human help): a cube comes to rest outside
-  the workspace area (``cube_outside_workspace``); the gripper or its cube pushes into the
-  platform or hoop by more than ``displace_depth`` (``platform_displaced``, the cause of
-  every task 3 and 5 failure in the paper). A cube not on its target when the attempt ends
-  is judged by :mod:`pipeline.simulate.tasks`.
-
-Not modelled: the carried cube or the fingers pushing other cubes sideways, rotation of
-cubes, the gripper's own collisions with the table outside the supports.
+Method: docs/simulation.md, *Tasks and rules*.
 """
 
 from __future__ import annotations

@@ -1,21 +1,11 @@
 """The task scene of the study (paper §7.2): regions A-D, two 5 cm cubes, the platform/hoop.
 
-Everything is in the robot base frame (x forward, y to the robot's left, z up; metres),
-the frame of the robot keyposes. The scene file (JSON, ``data/scene.json`` by default)
-places the regions on the table; the workspace area of the table is the lower ring of the
-robot keyposes (the marked area of the study: its keyposes lie on the workspace boundary).
+:func:`load_scene` reads a scene file (JSON, ``data/scene.json`` by default) into a
+:class:`Scene` in the robot base frame (x forward, y to the robot's left, z up; metres);
+:func:`validate_scene` refuses (:class:`~study.errors.UserError`) overlapping regions, a
+region or platform outside the workspace area, or a target the robot cannot reach.
 
-Heights: the table is half a cube below the lower keypose layer (``table_z = -0.025``), so
-a cube lying on the table has its centre on the lower layer z = 0, the lowest point the
-mapped workspace reaches: the lower keypose ring is the grasp height of a cube on the table.
-The platform (a truncated cone, 10 cm open bottom, 7.5 cm closed top, 12 cm high) stands on
-its bottom in task 5; upside down it is the hoop of task 3 (standing on its 7.5 cm end with
-the 10 cm opening up).
-
-A scene is refused (:class:`~study.errors.UserError`) when regions overlap, a region or
-the platform leaves the workspace area, or a target the tasks need (a cube in each region,
-on a cube, on the platform, above the hoop, the home position) is not reachable by the
-robot with the gripper pointing down inside the keypose workspace.
+Method: docs/simulation.md, *The scene*.
 """
 
 from __future__ import annotations

@@ -1,18 +1,11 @@
 """The five tasks of the study (paper §7.2) as plans of atomic movements, with their rules.
 
-A task is an initial configuration, a target configuration and the paper's example plan:
-a sequence of pick-and-place steps, each ``fetch`` (reach the cube, then grab it: 2 atomic
-movements) or ``put`` (carry it to a place, then release it: 2 atomic movements). The
-minimal number of atomic movements is therefore twice the number of steps: 4, 12, 8, 8, 8.
+:func:`get_task` gives a :class:`TaskSpec`: initial and target configuration and the paper's
+plan of ``fetch``/``put`` :class:`Step` items (2 atomic movements each: minima 4, 12, 8, 8,
+8); :func:`new_world` builds its start state, :func:`goal_reached` and :func:`judge` decide
+an attempt.
 
-Places: a region name ``"A"``-``"D"`` (on the table, centre inside the region), ``"hoop"``
-(inside the upside-down platform), ``"platform"`` (on top of the upright platform) and
-``"on:<cube>"`` (stacked on that cube).
-
-An attempt succeeds when every cube is on its target and nothing failed; it fails on the
-first unrecoverable state (:mod:`pipeline.simulate.rule_world`: a cube outside the workspace,
-the platform or hoop displaced) or, when it ends (time limit), with a cube not on its
-target. At most three attempts per task and mapping (paper Table 4).
+Method: docs/simulation.md, *Tasks and rules*.
 """
 
 from __future__ import annotations

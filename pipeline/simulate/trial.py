@@ -1,26 +1,12 @@
 """One attempt of a task: a simulated participant teleoperating through the project's parts.
 
-Per frame (30 Hz), through the teleop loop's own control law
-(:class:`pipeline.teleop.control.ControlLaw`, the object :class:`~pipeline.teleop.TeleopLoop`
-steps): the participant's hand (intended position, plus the hand-centre shift of the current
-closure, plus the tracker's jitter) and P(closed) from the participant's hand-state source
-go in; the law filters (One-Euro), maps (TPS-PM or NA-PM of the participant's own
-calibration), applies the safety gate (workspace clamp, step limit) and the gripper
-debouncer; its target and command go to the robot (a servo lag and speed limit), the
-fingers and the scene. The participant acts on what they see: plan a movement through
-their internal model (:mod:`pipeline.simulate.motor`), move, wait for the robot to settle,
-correct until the gripper is inside the tolerance, close or open the hand, check.
+:class:`AttemptRunner` steps, per frame (30 Hz), the participant's hand and P(closed) through
+the teleop loop's own :class:`pipeline.teleop.control.ControlLaw`, the robot's low-pass
+(:func:`servo_step`) and the task world, while the participant plans, moves, corrects and
+grasps (:mod:`pipeline.simulate.motor`); :class:`AttemptResult` counts atomic movements as
+the paper does. :func:`next_caution` is the caution learnt from a collision.
 
-Atomic movements are counted as the paper defines them (§7.2): every displacement of the
-gripper (a planned movement or a corrective sub-movement) and every change of the gripper's
-commanded state (intended or not).
-
-Between attempts of one task the participant learns from a collision: after an attempt that
-ended with the platform or hoop pushed (``platform_displaced``) they keep
-``collision_caution`` times their clearance over obstacles for the rest of that task
-(:func:`next_caution`). In the paper every failed task was completed on a later try (7
-failures in 57 attempts, Table 4); without this the same participant repeated the same
-collision on all three tries.
+Method: docs/simulation.md, *The signal chain* and *Tasks and rules*.
 """
 
 from __future__ import annotations

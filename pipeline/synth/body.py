@@ -1,16 +1,11 @@
 """An articulated body made of capsules: Kinect v2 joints and renderable geometry.
 
-Frames used here:
-- room: floor at y = 0, x to the camera's left, y up, z away from the camera (metres);
-- body-local: origin at SpineBase, axes (left, up, forward) of the person;
-- torso frame of the paper (§4.1): h (towards the left shoulder), v (up), n = h x v
-  (forward, out of the chest), which is the body-local frame of the upper body.
-- camera: Kinect camera space (x to the sensor's left, y up, z forward), the room seen from
-  a camera at ``camera_height_m`` pitched by ``camera_pitch_rad``.
+:func:`pose_body` poses a person's :class:`BodyGeometry` for a :class:`BodyPose` (hand target
+in the torso frame, ``closure`` 0 = fingers spread, 1 = fist; :class:`HandShape`);
+:func:`skeleton` gives its 25 Kinect v2 joints (camera space, metres);
+:func:`camera_from_room` converts room coordinates to camera space.
 
-The hand is a palm of spheres plus 3-phalanx fingers and a 2-segment thumb that curl with
-``closure`` (0 = fingers spread, 1 = fist). The HandRight joint is the centroid of the hand's
-parts, so it moves towards the wrist as the hand closes, as the paper observes (§7.3).
+Method: docs/synthetic-data.md, *Body and hand*.
 """
 
 from __future__ import annotations

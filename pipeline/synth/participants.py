@@ -1,26 +1,11 @@
 """Simulated participants: a synthetic body plus reach, comfort and motor traits.
 
-The body is a :class:`pipeline.synth.people.Person` (ids ``sim01``, ``sim02``...), the same
-generator as the hand dataset's people but with a different prefix and a seed mixed from the
-cohort seed (:func:`people_seed`), so no simulated participant's body is in the classifier's
-training data. On top of it, per participant
-(seeded by the person's own seed, so a participant is the same whatever cohort they are in):
+:func:`sample_participants` draws :class:`SimParticipant` records (bodies ``sim01``,
+``sim02``... from a seed mixed by :func:`people_seed`, so none is in the classifier's
+training data), each with its reach and :class:`MotorTraits` (:func:`sample_traits`, seeded
+by the person); :func:`ideal` removes every noise and makes the internal model exact.
 
-- **reach**: the hand centre's farthest distance from the shoulder, measured on the body
-  model with the arm straight; comfortable reach = ``person.reach_comfort`` of it;
-- **asymmetry**: reaching across the body (towards the left shoulder, the raw arm frame's
-  +h) is limited by ``person.left_reach``;
-- **motor noise**: signal-dependent noise (Harris & Wolpert 1998), endpoint std
-  ``sdn * sqrt(integral |v|^2 dt)``, with more noise the more the arm is stretched beyond
-  comfort;
-- **timing**: Fitts-like durations ``a + b log2(1 + D / W)`` (Fitts 1954) scaled by the
-  person's movement speed, plus planning, reaction and checking pauses;
-- **internal model**: how well the participant knows the mapping in use, from
-  ``alpha0`` towards 1 with practice (time constant ``learn_tau_s``);
-- **hand-centre shift awareness**: the fraction of the tracker's hand-centre shift on
-  closing (§7.3) the participant anticipates.
-
-Every noise source can be scaled (``noise_scale``) or switched off (:func:`ideal`).
+Method: docs/simulation.md, *Participants*.
 """
 
 from __future__ import annotations

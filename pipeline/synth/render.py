@@ -1,32 +1,12 @@
 """Depth rendering with the artefacts of a time-of-flight sensor (Kinect v2).
 
-Scene depth is ray-cast exactly for the static room (wall, floor, furniture boxes) once per
-episode, and splatted per frame for the body's capsules: each capsule is drawn in its
-projected screen-space footprint with a spherical depth profile, which at 1-4 m differs from
-an exact ray-capsule intersection by well under the sensor noise.
+:func:`render_background` ray-casts the static room (:class:`Box` furniture) once per
+episode, :func:`splat_capsules` draws the body's capsules per frame, and
+:func:`sensor_depth_mm` applies a :class:`SensorModel` (noise, quantisation, dropouts,
+flying pixels, range, median filter) to give (H, W) uint16 millimetres, 0 = no reading;
+:data:`SENSORS` holds the Kinect v2, structured-light and active-stereo profiles.
 
-Sensor effects (magnitudes from Sarbolandi et al., "Kinect range sensing: structured-light
-versus time-of-flight Kinect", CVIU 2015, and Fankhauser et al., ICAR 2015):
-- axial noise growing with depth: sigma(z) = 1.0 mm + 0.4 mm * z^2 (z in m);
-- 1 mm quantisation of the 16-bit output;
-- missing pixels where the surface is seen at a grazing angle (silhouettes, the floor far
-  away) and random drop-outs;
-- flying pixels at depth discontinuities: mixed returns between foreground and background,
-  weighted by how much of the pixel each surface covers and by its return amplitude (1/z^2);
-- no reading outside 0.5-4.5 m;
-- the sensor's own spatial filtering, a 3 x 3 median (every profile): real depth images have
-  no isolated holes or speckle inside a surface (crop statistics, docs/synthetic-data.md).
-
-Other sensors, as profiles of the same renderer (:data:`SENSORS`, used for domain
-randomisation and the cross-sensor test; the image geometry stays the Kinect v2's, the
-crop's ``b = K / d`` makes the hand's size independent of it):
-- ``kinect_v1`` / ``xtion`` (structured light): depth from disparity ``d = f b / z`` quantised
-  to 1/8 pixel (Khoshelham & Elberink, Sensors 2012: sigma_z ~ 1.4 mm * z^2 + 1/8-px steps),
-  disparity noise, the projector's shadow (no reading on the far side of every foreground
-  edge, as wide as the disparity jump) and blob-shaped holes;
-- ``stereo`` (active stereo, RealSense D4xx / SR3xx-like): depth noise growing with z^2 from
-  sub-pixel matching error, foreground fattening at edges (the matching window straddles the
-  edge), an occlusion band on the other side and patchy holes.
+Method: docs/synthetic-data.md, *Sensor*.
 """
 
 from __future__ import annotations

@@ -1,19 +1,11 @@
 """The control law of teleoperation: arm vector and P(closed) in, gripper target and command out.
 
-One step per frame::
+:class:`ControlLaw` steps once per frame: u_rs (3,) or lost -> One-Euro filter -> map (TPS-PM
+or NA-PM) -> safety (hold / clamp / step limit) -> target (3,) or None, and P(closed) -> the
+gripper state machine -> closed. The teleop loop and the simulated trials both drive the
+robot through it; it does no I/O (:class:`ControlConfig`, :class:`ControlStep`).
 
-    u_rs (3,) or lost -> One-Euro filter -> map (TPS-PM or NA-PM) -> safety (hold / clamp /
-    step limit) -> target (3,) or None
-    P(closed) or lost -> gripper state machine (hysteresis + debounce) -> closed
-
-Both the live/replay loop (:class:`pipeline.teleop.loop.TeleopLoop`, which measures u_rs and
-P(closed) from Kinect frames) and the simulated trials (:mod:`pipeline.simulate.trial`,
-whose participant model produces them) drive the robot through this one class, so the
-simulated participants teleoperate through exactly the project's law.
-
-The step does no I/O and reads no clock but the optional stage timer; its state is the
-filter's, the safety gate's and the gripper's, plus whether the arm / hand was lost on the
-previous frame.
+Method: docs/teleop.md (the control law, *Stages*).
 """
 
 from __future__ import annotations

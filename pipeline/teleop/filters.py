@@ -1,20 +1,10 @@
-"""Signal conditioning of the live loop: a One-Euro filter on the hand position (the gripper
-state machine on P(closed) is :mod:`pipeline.gripper_command`).
+"""Signal conditioning of the live loop: a One-Euro filter on the hand position.
 
-One-Euro filter (Casiez, Roussel & Vogel, "1 Euro Filter: A Simple Speed-based Low-pass
-Filter for Noisy Input in Interactive Systems", CHI 2012): an exponential low-pass whose
-cutoff rises with the (itself low-passed) speed of the signal, so a still hand is smoothed
-hard (little jitter) and a moving hand is followed with little lag::
+:class:`OneEuroFilter` (Casiez, Roussel & Vogel, CHI 2012) filters each coordinate with Te
+from the frame stamps; :class:`OneEuroConfig` holds its settings. The gripper state machine
+on P(closed) is :mod:`pipeline.gripper_command`.
 
-    alpha(fc, Te) = 1 / (1 + tau / Te),   tau = 1 / (2 pi fc)
-    dx_hat_i  = alpha(d_cutoff) * (x_i - x_hat_{i-1}) / Te + (1 - alpha(d_cutoff)) * dx_hat_{i-1}
-    fc_i      = min_cutoff + beta * |dx_hat_i|
-    x_hat_i   = alpha(fc_i) * x_i + (1 - alpha(fc_i)) * x_hat_{i-1}
-
-Each coordinate is filtered on its own, as in the paper's reference implementation. Te is
-taken from the frame timestamps, so dropped frames are handled. The filter is about 20
-float operations per frame in plain Python: numpy's per-call overhead on 3-vectors would
-cost more than the arithmetic.
+Method: docs/teleop.md, *Stages* ("filter").
 """
 
 from __future__ import annotations
@@ -63,6 +53,18 @@ def smoothing_factor(cutoff_hz: float, te_s: float) -> float:
 
 class OneEuroFilter:
     """One-Euro filter of a fixed-length vector signal (e.g. a hand position (3,), metres).
+
+    An exponential low-pass whose cutoff rises with the (itself low-passed) speed, so a still
+    hand is smoothed hard and a moving one followed with little lag; per coordinate, with Te
+    from the frame stamps (dropped frames included)::
+
+        alpha(fc, Te) = 1 / (1 + tau / Te),   tau = 1 / (2 pi fc),   a_d = alpha(d_cutoff)
+        dx_hat_i = a_d * (x_i - x_hat_{i-1}) / Te + (1 - a_d) * dx_hat_{i-1}
+        fc_i     = min_cutoff + beta * |dx_hat_i|
+        x_hat_i  = alpha(fc_i) * x_i + (1 - alpha(fc_i)) * x_hat_{i-1}
+
+    About 20 float operations per frame in plain Python: numpy's per-call overhead on
+    3-vectors would cost more than the arithmetic.
 
     Examples
     --------

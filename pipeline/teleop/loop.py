@@ -1,31 +1,12 @@
 """The teleoperation loop: frames in, gripper targets and gripper commands out, timed per stage.
 
-Per frame (paper §6: Kinect -> hand-state classification and hand-position transformation ->
-robot, at 30 FPS)::
+:class:`TeleopLoop` measures u_rs and P(closed) from each frame (decode, crop, classify, arm)
+and hands them to the :class:`~pipeline.teleop.control.ControlLaw`; :func:`run_loop` drives
+it from a source to the sinks, timing every stage (:class:`LatencyLog`) and taking hold
+steps on ``NoFrame``. It is written against small protocols (:class:`HandStateModel`,
+:class:`~pipeline.teleop.control.ArmMapping`, :class:`Sink`), so tests use stand-ins.
 
-    decode -> crop (pipeline.hands.crop_hand) -> classify (streaming, P(closed))
-           -> arm (u_rs, paper §4.1)
-           -> [control law, pipeline.teleop.control: filter (One-Euro) -> map (TPS-PM or
-               NA-PM) -> safety (hold / clamp / step limit) -> gripper (debounce)]
-           -> sinks (ROS 2 bag, rerun)
-
-The loop measures u_rs and P(closed) from the frame; everything after that is the
-:class:`~pipeline.teleop.control.ControlLaw`, the same object the simulated trials drive.
-
-Every stage is timed with ``time.perf_counter_ns``. **end-to-end** (``e2e``) is the time from
-a decoded frame to its gripper target and command being ready (crop .. gripper); ``control``
-is arm .. gripper; ``decode`` (getting the frame from the source, without the time spent
-waiting for it), the source's own stages (live: ``transport``) and the sinks (live:
-``publish``) are timed separately, so the e2e figure is the software latency a live system
-adds between the camera driver and the robot driver.
-
-When a live source has no frame for its hold timeout it yields
-:class:`~pipeline.teleop.sources.NoFrame`: the loop takes a hold step (:meth:`TeleopLoop.hold`:
-last target and gripper state kept, flag ``NO_INPUT``), handed to the sinks like a frame's.
-
-The loop is written against small protocols (:class:`HandStateModel`, :class:`ArmMapping`,
-:class:`~pipeline.teleop.safety.Workspace`, :class:`Sink`), so the classifier and the maps
-are the project's own in the CLI and simple stand-ins in tests.
+Method: docs/teleop.md, *Stages* and *Latency*.
 """
 
 from __future__ import annotations

@@ -1,22 +1,11 @@
 """Loop output as a ROS 2 MCAP bag with standard message types (docs/teleop.md).
 
-Topics (all stamped with the input frame's stamp, header and log time alike):
+:class:`TeleopBagWriter` writes per frame ``/teleop/gripper_target``, ``/teleop/mapped_target``
+(PoseStamped, metres, ``base_link``), ``/teleop/gripper_command`` (JointState, rad) and
+``/teleop/flags`` (UInt8) to a temporary file renamed into place when finished;
+:func:`read_teleop_bag` reads a bag back into arrays (:class:`TeleopBag`).
 
-- ``/teleop/gripper_target`` (geometry_msgs/msg/PoseStamped): commanded gripper centre in
-  the robot base frame ``base_link``, metres, gripper pointing down;
-- ``/teleop/mapped_target`` (geometry_msgs/msg/PoseStamped): the map's output before the
-  safety rules;
-- ``/teleop/gripper_command`` (sensor_msgs/msg/JointState): Robotiq 2F-85 ``finger_joint``
-  position, rad: 0.0 open, 0.8 closed;
-- ``/teleop/flags`` (std_msgs/msg/UInt8): the frame's interventions, a bitmask of
-  :class:`~pipeline.teleop.safety.Flag`.
-
-No pose is published before the first target exists (flag ``NO_TARGET``). The bag holds
-one set of messages per frame: a live run's hold steps (no frame for the hold timeout, flag
-``NO_INPUT``) are counted in the summary, not written. The bag is written
-to a temporary file and renamed into place when it is finished, so a reader never sees a
-half-written bag: a run that stops early (the source stops, Ctrl-C) finishes the bag with
-what it has, and records ``complete = false`` and the reason in the ``teleop`` metadata.
+Method: docs/teleop.md, *The output bag*.
 """
 
 from __future__ import annotations

@@ -1,19 +1,11 @@
 """Safety rules between the pose map and the robot: hold, clamp, limit the step; count each.
 
-Per frame, given the mapped gripper target (robot base frame, metres) or ``None`` when the
-arm could not be measured (a needed joint is NaN):
+:class:`SafetyGate` takes the mapped target (robot base frame, metres) or ``None`` per frame
+and holds, clamps into the :class:`Workspace` and limits the step to ``max_step_m``
+(:class:`SafetyConfig`), setting :class:`Flag` bits; :class:`InterventionCounts` counts every
+intervention, the gripper holds and debounce suppressions the loop decides included.
 
-1. **hold**: no target (or a non-finite one) -> repeat the last commanded target, flag
-   :attr:`Flag.POSITION_HELD`; before any target was ever commanded there is nothing to hold
-   and nothing is commanded (:attr:`Flag.NO_TARGET`);
-2. **clamp**: project the target into the robot's reachable workspace (:attr:`Flag.CLAMPED`);
-3. **step limit**: shorten the move from the last commanded target to ``max_step_m``
-   (:attr:`Flag.STEP_LIMITED`), which also absorbs skeleton glitches and the jump when
-   tracking comes back; the shortened point is clamped again, since the reachable set of a
-   6-axis arm pointing down is not convex (it has a hole around the base axis).
-
-Gripper holds (:attr:`Flag.GRIPPER_HELD`) and debounce suppressions (:attr:`Flag.DEBOUNCED`)
-are decided in the loop and counted here too, so every intervention lands in one place.
+Method: docs/teleop.md, *Stages* ("safety") and *The output bag* ("Flags").
 """
 
 from __future__ import annotations

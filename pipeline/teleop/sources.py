@@ -1,19 +1,11 @@
 """Frame sources of the teleoperation loop: the interface, and the replay of a recorded episode.
 
-A source is anything that yields :class:`pipeline.episode.Frame` objects in time order and
-says what it is (fps, intrinsics, participant). A live driver (a ROS 2 subscriber, a
-libfreenect2 grabber) implements :class:`FrameSource` and plugs into
-:func:`pipeline.teleop.loop.run_loop` unchanged:
+:class:`FrameSource` is what a live driver implements: frames in time order, ``fps``,
+``intrinsics``, ``participant``, ``last_wait_ns`` and optional stages; it raises
+:class:`SourceStopped` when the device goes away and yields :class:`NoFrame` after its hold
+timeout. :class:`ReplaySource` replays an episode, :class:`FrameListSource` a list of frames.
 
-- yield frames as they arrive; return when the session ends normally;
-- raise :class:`SourceStopped` when the device or the connection goes away mid-session
-  (the loop then closes its outputs cleanly, partial but readable, and reports the reason);
-- set :attr:`FrameSource.last_wait_ns` to the time the last ``next()`` spent blocked waiting
-  for the frame to arrive (not decoding it), so that the loop's "decode" stage measures work,
-  not the camera's frame interval;
-- a live source yields :class:`NoFrame` when no frame has come for its hold timeout (the
-  loop holds the robot and the gripper), and may time stages of its own
-  (:attr:`FrameSource.stages`, e.g. the transport of the last frame).
+Method: docs/teleop.md, *Frame sources (live drivers)*.
 """
 
 from __future__ import annotations

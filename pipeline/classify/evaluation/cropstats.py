@@ -1,19 +1,10 @@
 """Shape statistics of binary hand crops, and how far two sets of crops are apart.
 
-Computed on the classifier's input, the (size, size) binary crop of :mod:`pipeline.hands`
-(after binarisation and resampling), so that crops from any sensor cut by the same rule are
-comparable. Per crop (:func:`crop_stats`):
+:func:`crop_stats` gives per (50, 50) binary crop ``area``, ``hole_fraction``,
+``raggedness`` and ``border_fraction``; :func:`set_distance` compares two sets per feature
+with the 1-Wasserstein distance and the two-sample KS statistic (scipy).
 
-- ``area``: silhouette pixels / crop pixels;
-- ``hole_fraction``: pixels inside the silhouette's outer boundaries that are 0, over the
-  filled silhouette's pixels (speckle and dropout holes);
-- ``raggedness``: (outer perimeter)^2 / filled area, perimeters of the external contours
-  summed (a disc gives 4 pi ~ 12.6; ragged edges and speckle blobs raise it);
-- ``border_fraction``: share of the crop's outermost ring of pixels that is silhouette (a
-  forearm entering from one side gives a few per cent).
-
-:func:`set_distance` compares two sets per feature with the 1-Wasserstein distance and the
-two-sample Kolmogorov-Smirnov statistic (scipy).
+Method: docs/real-hands.md, *Crop statistics*.
 """
 
 from __future__ import annotations

@@ -1,29 +1,12 @@
 """The generalisation protocol: how the deployed classifiers read hands they were not trained on.
 
-Beyond the paper's two folds (profile section ``classifier.generalisation``):
+:func:`run_generalisation` scores each deployed model (and the hand-fraction baseline) on
+unseen people in teleoperation poses, other sensor profiles, the real open palms and the real
+hand sets: per-frame accuracy, the worst person, gripper flips while held and reaction,
+calibration of P(closed) (reliability, ECE), and the teleop reading. Outputs:
+``<tables>/generalisation.json`` and ``.csv`` (one row per model).
 
-- **unseen people in teleoperation poses**: the simulated cohort's participants
-  (``pipeline.synth.participants.sample_participants`` with the ``simulate`` seed, whose
-  bodies never appear in the hand dataset), each recording grab cycles in the task region
-  exactly as the simulation's hand bank does (:func:`pipeline.synth.handbank.render_bank`);
-  per person: per-frame accuracy, gripper flips per second while the hand is held still
-  (after the teleop gripper's hysteresis and debounce), the gripper's reaction (frames from
-  the true closure crossing 0.5 to the command);
-- **cross-sensor**: the deployed models were trained on the dataset's sensor profile
-  (Kinect v2 time-of-flight by default); the same kind of people rendered through the other
-  sensor profiles of :data:`pipeline.synth.render.SENSORS` (structured light, active stereo);
-- **worst person**: the minimum of the per-person accuracy;
-- **calibration of P(closed)**: reliability diagram (observed closed frequency per bin of
-  P(closed)) and the expected calibration error ``ECE = sum_b |B_b|/N |freq_b - conf_b|``;
-- **real open palms** (``../shared/data/real/lada-sr305-open-palms``, when present): the
-  fraction read as open (:mod:`pipeline.classify.evaluation.realpalms`);
-- **real hand sets** (every labelled set of :mod:`pipeline.classify.evaluation.realsets`): closed
-  and open hands, still windows and jittered sequences, per set; from them the teleop reading
-  (:mod:`pipeline.classify.evaluation.realchoice`: the LRCN, or the CNN with the gripper's
-  smoothing), recorded in ``reading`` and in both model files' ``real_data``.
-
-The hand-fraction baseline is scored on the same frames (threshold fitted on the training
-crops). Outputs: ``<tables>/generalisation.json`` and ``.csv`` (one row per model).
+Method: docs/classifier.md, *Generalisation protocol*.
 """
 
 from __future__ import annotations

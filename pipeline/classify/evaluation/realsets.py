@@ -1,21 +1,11 @@
 """Every labelled real hand set beside the repository, cut by the paper's crop rule.
 
-Sets (``../shared/data/real``, README there; absent folders are skipped):
+:func:`read_real_sets` reads the sets present under ``../shared/data/real`` (``sr305``,
+``kinect_v1``; absent folders are skipped) as :class:`RealHand` records;
+:func:`still_crops` and :func:`sequence_crops` imitate the tracker's joint jitter
+(:class:`JitterConfig`); :func:`score_real_sets` scores a model on them.
 
-- ``sr305``: RealSense SR305 open right palms (:mod:`pipeline.classify.evaluation.realpalms`), 18
-  hands; the hand is the nearest blob of the frame;
-- ``kinect_v1``: Kinect v1 depth of one person, 14 fists and 11 open hands boxed in
-  ``labels.csv`` (depth unwrapped from 8-bit disparity, f ~ 585 px); the hand is the nearest
-  blob inside its box.
-
-Neither set has a skeleton, so the hand joint is put at the blob's centroid and median depth.
-The tracker's joint jitter is imitated on top of it (:class:`JitterConfig`): the crop centre
-moves with a camera-space offset of std ``sigma_m`` per axis (the synthetic people's worst
-hand-joint jitter, 16 mm), and the crop side changes as if d(p_rh) were off by the offset's
-depth component. ``still`` variants are independent draws (each shown to a model as a still
-window, every frame the same); ``sequence`` variants follow an Ornstein-Uhlenbeck path of the
-same std (time constant ``tau_frames``), as :mod:`pipeline.synth.handbank` draws the jitter,
-over ``frames`` frames of the same depth image: a hand held still under a tracker.
+Method: docs/real-hands.md, *Sets* and *Jitter of the crop centre and scale*.
 """
 
 from __future__ import annotations

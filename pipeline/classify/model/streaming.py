@@ -1,19 +1,11 @@
 """Streaming inference: one hand crop in, P(closed) of the window ending at it out.
 
-A window model recomputes the CNN features of all n frames for every new frame, then runs n
-LSTM steps. The per-frame work (conv features and the LSTM input projection
-``x W_ih^T + b``) depends on one frame only, so here it is done once per frame; and because
-every window restarts the LSTM from a zero state at its own first frame, the n windows that
-contain the new frame are kept *in flight* in a ring buffer of n LSTM states (h, c), one per
-window end: each push advances all n of them by one step with the new frame's projection
-(one batched (n, U) × (U, 4U) product instead of n sequential ones), emits the window that
-is complete, and restarts its slot from zero for the window ending n frames later. The
-arithmetic per window is the window model's, step by step.
+:class:`StreamingClassifier` computes each frame's conv features and LSTM input projection
+once and keeps the n windows that contain the newest frame in flight (a ring buffer of n
+LSTM states); :func:`predict_episode` gives the same answers offline for crops (T, 50, 50)
+-> (T,). Both equal the window model on the clamped windows ``max(t - n + 1, 0) .. t``.
 
-Before n frames have been pushed since :meth:`StreamingClassifier.reset`, the window is
-padded by repeating the first frame (as if the episode had started with n - 1 copies of it);
-:func:`predict_episode` follows the same rule, so both equal the window model on the
-clamped windows ``max(t - n + 1, 0) .. t``.
+Method: docs/classifier.md, *Using a trained model* ("Streaming").
 """
 
 from __future__ import annotations

@@ -1,16 +1,11 @@
 """A Robotiq 2F-85 for the MuJoCo scene, written for this project.
 
-Modelled in the manner of MuJoCo Menagerie's ``robotiq_2f85`` (google-deepmind/
-mujoco_menagerie, Apache-2.0): one force-limited position actuator drives one finger and an
-equality constraint couples the other to it, so the two pads move symmetrically and squeeze
-with a bounded force. Menagerie's model reproduces the 4-bar linkage with meshes; here each
-finger is a slide joint along the closing axis (the 2F-85's pads stay parallel over their
-stroke), and every number comes from Robotiq's datasheet (85 mm stroke, 20-150 mm/s,
-20-235 N, 0.9 kg) or the rule world's geometry (:mod:`pipeline.simulate.rule_world`), none from
-Menagerie's files.
+:func:`gripper_xml` gives the MJCF of the gripper in the manner of MuJoCo Menagerie's
+``robotiq_2f85`` (no file or number of it used): a force-limited position actuator on one
+slide-joint finger, the other coupled by an equality constraint, numbers from Robotiq's
+datasheet and the rule world's geometry.
 
-Frame: the gripper body sits on the flange (tool0), its z axis along the tool (down when the
-gripper points down); the fingers close along its x axis; the TCP is ``tcp_offset`` along z.
+Method: docs/simulation.md, *Physics world* ("The 2F-85").
 """
 
 from __future__ import annotations

@@ -1,25 +1,12 @@
 """The task attempt's world in MuJoCo, behind the rule world's interface.
 
 :class:`PhysicsWorld` is stepped once per frame (30 Hz) like
-:class:`pipeline.simulate.rule_world.World`: ``step(target, close)`` with the robot's commanded
-TCP (robot base frame, m) and the gripper command. The target goes through the closed-form
-gripper-down IK (:func:`pipeline.robot.kinematics.VP6242.down_ik`, yaw 0: fingers closing
-along robot x) to joint targets, rate-limited to the joints' speed limits, which the
-position actuators follow; the finger actuator's target moves at the 2F-85's speed. Then
-``substeps`` MuJoCo steps.
+:class:`pipeline.simulate.rule_world.World`: ``step(target, close)`` with the commanded TCP
+(robot base frame, m) and the gripper command, through the gripper-down IK to the joints'
+position actuators; what the tasks ask (held cube, supports, failures, events) is read from
+the physics state.
 
-Everything the tasks ask is read from the physics state, not from rules:
-
-- ``held``: the cube both pads touch;
-- a cube's ``support``: ``gripper`` (held), ``moving`` (faster than ``rest_speed``),
-  ``hoop`` (its centre inside the hoop's wall, below its rim), ``cube:<k>`` (resting on cube
-  k's top face), ``platform`` (on the platform's cap), ``table`` (touching the table);
-- failures: ``platform_displaced`` (the platform moved ``displace_m`` or tilted
-  ``topple_deg`` from where it stood), ``cube_outside_workspace`` (a cube at rest outside the
-  workspace area, or fallen off the table).
-
-Contacts that begin between the gripper, cubes and the platform are events (``contact``),
-besides ``grasp``, ``release``, ``close_empty``, ``land`` and ``failure``.
+Method: docs/simulation.md, *Physics world*.
 """
 
 from __future__ import annotations
