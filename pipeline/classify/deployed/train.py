@@ -1,23 +1,9 @@
-"""The deployed hand-state models: a real training budget for the models that teleop uses.
+"""The deployed hand-state models: the ones the gripper obeys, trained after the grid.
 
-The grid search may be quick (few epochs on a subset of windows: it only ranks
-configurations). The models saved to ``dataset/derived/models/{cnn,lrcn}.*`` are the ones the
-gripper obeys, so they are trained afterwards with the profile's ``classifier.deploy``
-section: a configuration per family (``"selected"`` = the grid's best by the paper's
-protocol, ``"paper"`` = the paper's best of Tables 1-2, or an explicit configuration), a
-number of epochs over **all** valid labelled windows, and the training augmentation of
-:mod:`pipeline.classify.model.augment`. Each family trains with its own number of torch threads,
-the count that gives it the same weights on every run (:data:`TRAIN_THREADS`): the paper's
-CNN two, the LRCN one. The grid command trains a two-thread family on every core before
-its cells start and a one-thread family as a task of its Dask cluster beside them
-(:mod:`pipeline.classify.background`), so no core idles while a model trains.
-
-A family may start from another's trained conv layers and keep them frozen
-(``classifier.deploy.<family>.features_from``): the quick LRCN learns only its LSTM and output
-layer on the deployed CNN's features, so that family trains after its source.
-
-``python -m pipeline grid --paper-exact`` skips this step, so the saved models are the grid's
-final models trained exactly as the paper's method (no augmentation).
+Each family of the profile's ``classifier.deploy`` section (:func:`recipe_plan`) trains on
+every valid labelled window with the training augmentation (:func:`train_deployed`), with
+its own torch thread count (:data:`TRAIN_THREADS`), optionally on another family's frozen
+conv layers (``features_from``). Method and keys: docs/classifier.md, *Deployed models*.
 """
 
 from __future__ import annotations
