@@ -222,7 +222,7 @@ def _resampled(sessions: list[dict[str, Any]], n_cohorts: int,
     return D[rng.integers(0, len(D), (n_cohorts, COHORT_N))]
 
 
-def _quietly(reduce: Any, x: np.ndarray) -> np.ndarray:
+def quietly(reduce: Any, x: np.ndarray) -> np.ndarray:
     """``reduce(x)`` over the cohort's people without NaN warnings (a task all failed)."""
     import warnings
 
@@ -235,7 +235,7 @@ def cohort_medians(sessions: list[dict[str, Any]], n_cohorts: int,
                    rng: np.random.Generator) -> np.ndarray:
     """(n_cohorts, 5) median/atm per task of cohorts of 5 resampled from the pool (NaN where
     all five failed a task)."""
-    med = _quietly(lambda x: np.nanmedian(x, axis=1), _resampled(sessions, n_cohorts, rng))
+    med = quietly(lambda x: np.nanmedian(x, axis=1), _resampled(sessions, n_cohorts, rng))
     return med / np.array([ATM[t] for t in TASK_IDS])
 
 
@@ -243,7 +243,7 @@ def cohort_log_sds(sessions: list[dict[str, Any]], n_cohorts: int,
                    rng: np.random.Generator) -> np.ndarray:
     """(n_cohorts, 5) between-person log-SD of s/atm per task in the same resampled cohorts
     as :func:`cohort_medians` for the same ``rng`` state (NaN below two successes)."""
-    return _quietly(lambda x: np.nanstd(np.log(x), axis=1, ddof=1),  # the atm scale cancels
+    return quietly(lambda x: np.nanstd(np.log(x), axis=1, ddof=1),  # the atm scale cancels
                     _resampled(sessions, n_cohorts, rng))
 
 
@@ -285,7 +285,7 @@ def interval_cells(y: np.ndarray, sims: np.ndarray) -> list[dict[str, Any]]:
     return cells
 
 
-def _grid(fc: FitConfig, mapping: str) -> list[dict[str, float]]:
+def theta_grid(fc: FitConfig, mapping: str) -> list[dict[str, float]]:
     """The grid points of ``mapping``'s fit; an empty jitter axis ties it to ``noise``."""
     axes = {"time": fc.time, "noise": fc.noise, "tol": fc.tol,
             "affine": fc.affine if mapping == "TPS-PM" else (1.0,),
@@ -306,7 +306,7 @@ def fit_and_predict(fit_mapping: str, targets: dict[str, Any], pool: Pool, fc: F
     paper_attempts = int(sum(targets[fit_mapping]["attempts"]))
     grid = []
     best: tuple[float, dict[str, float], list[dict[str, Any]]] | None = None
-    for theta in _grid(fc, fit_mapping):
+    for theta in theta_grid(fc, fit_mapping):
         sess = pool.run(theta, fit_mapping)
         sims = cohort_medians(sess, fc.cohorts, np.random.default_rng(fc.seed))
         sds = cohort_log_sds(sess, fc.cohorts, np.random.default_rng(fc.seed))

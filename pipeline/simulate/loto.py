@@ -22,12 +22,12 @@ from pipeline.simulate.fit import (
     COHORT_N,
     TASK_IDS,
     Pool,
-    _grid,
-    _quietly,
     cohort_log_sds,
     cohort_medians,
     log_sd,
+    quietly,
     synthetic_loglik,
+    theta_grid,
 )
 
 MAPS = ("NA-PM", "TPS-PM")
@@ -76,10 +76,10 @@ def paired_cohorts(na: list[dict[str, Any]], tps: list[dict[str, Any]], n_cohort
     A, B = _per_atm(na), _per_atm(tps)
     idx = rng.integers(0, len(A), (n_cohorts, COHORT_N))
     a, b = A[idx], B[idx]  # (cohorts, 5 people, 5 tasks)
-    return {"NA-PM": _quietly(lambda x: np.nanmedian(x, axis=1), a),
-            "TPS-PM": _quietly(lambda x: np.nanmedian(x, axis=1), b),
-            "diff": _quietly(lambda x: np.nanmedian(x, axis=1), b - a),
-            "overall": _quietly(lambda x: np.nanmean(x, axis=(1, 2)), b - a)}
+    return {"NA-PM": quietly(lambda x: np.nanmedian(x, axis=1), a),
+            "TPS-PM": quietly(lambda x: np.nanmedian(x, axis=1), b),
+            "diff": quietly(lambda x: np.nanmedian(x, axis=1), b - a),
+            "overall": quietly(lambda x: np.nanmean(x, axis=(1, 2)), b - a)}
 
 
 def _interval(x: np.ndarray) -> tuple[float, float, float]:
@@ -116,7 +116,7 @@ def joint_fit(targets: dict[str, Any], pool: Pool, fc: FitConfig, tasks: tuple[i
               ) -> tuple[dict[str, float], float, dict[str, list[dict[str, Any]]]]:
     """(θ̂, log likelihood, sessions of both mappings at θ̂) fitted on ``tasks``."""
     best: tuple[float, dict[str, float], dict[str, list[dict[str, Any]]]] | None = None
-    for theta in _grid(fc, "TPS-PM"):
+    for theta in theta_grid(fc, "TPS-PM"):
         sess = {m: pool.run(theta, m) for m in MAPS}
         ll = joint_loglik(targets, sess, tasks, fc)
         if best is None or ll > best[0]:
