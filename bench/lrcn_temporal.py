@@ -3,7 +3,8 @@
 The deployed LRCN reads real closed hands worse than the CNN whose frozen conv layers it
 starts from: its LSTM head learns the synthetic sensor's frame-to-frame texture. On each of
 the paper's two episode folds this benchmark trains the deployed CNN once (its features) and
-then the deployed LRCN recipe under each augmentation of :data:`VARIANTS`, and scores every
+then the deployed LRCN recipe under each augmentation of :data:`VARIANTS` (on the CNN's
+frozen conv layers, or trained on from them end to end: :data:`END_TO_END`), and scores every
 LRCN on the other fold (all frames, and frames at least 3 from a change of label) and on
 every real set present (:mod:`pipeline.classify.evaluation.realsets`: closed still, closed in
 sequence, open). The two folds run side by side on one torch thread each.
@@ -32,24 +33,30 @@ from pipeline.profiles import profile_section
 from pipeline.windows import label_change_distance
 from study.atomic import write_json
 
-#: name -> temporal keys over the profile's LRCN augmentation (None: no augmentation at all)
+#: name -> temporal keys over the profile's LRCN whole-window augmentation (None: none at all)
 VARIANTS: Final[dict[str, dict[str, float] | None]] = {
     "plain": None,
     "whole_window": {},
     "still": {"still_window": 0.25},
     "retimed": {"frame_repeat": 0.15, "slow_rate": 0.5},
     "temporal": {"still_window": 0.25, "frame_repeat": 0.15, "slow_rate": 0.5},
+    "temporal_end_to_end": {"still_window": 0.25, "frame_repeat": 0.15, "slow_rate": 0.5},
 }
+#: variants whose conv layers train on from the CNN's instead of staying frozen
+END_TO_END: Final[frozenset[str]] = frozenset({"temporal_end_to_end"})
+TEMPORAL_OFF: Final[dict[str, float]] = {"still_window": 0.0, "frame_repeat": 0.0,
+                                          "slow_rate": 1.0}
 #: frames at least this far from a change of label are the ones a better model can win
 FAR: Final[int] = 3
 
 
 def variant_augment(profile: str, name: str) -> AugmentConfig | None:
+    """The profile's LRCN augmentation with its temporal keys set by the variant alone."""
     base = family_augment(profile, "lrcn")
     keys = VARIANTS[name]
     if keys is None or base is None:
         return None
-    return replace(base, **keys)
+    return replace(base, **{**TEMPORAL_OFF, **keys})
 
 
 def _fold_job(args: tuple[str, Path, int, int, list[str]]) -> dict[str, dict[str, Any]]:
@@ -71,7 +78,8 @@ def _fold_job(args: tuple[str, Path, int, int, list[str]]) -> dict[str, dict[str
     for name in names:
         t0 = time.perf_counter()
         model, _ = train_deployed(cfg, train, variant_augment(profile, name), data, seed,
-                                  "episode", fold, threads=1, features=cnn.features)
+                                  "episode", fold, threads=1, features=cnn.features,
+                                  freeze=name not in END_TO_END)
         out[name] = _scores(model, data, fold, distance, sets, tcfg.crop)
         out[name]["seconds"] = round(time.perf_counter() - t0, 1)
     return out

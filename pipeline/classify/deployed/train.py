@@ -128,18 +128,20 @@ def check_features(family: str, cfg: ModelConfig, src: str, src_cfg: ModelConfig
 def train_deployed(cfg: ModelConfig, train: TrainConfig, aug: AugmentConfig | None,
                    data: HandsData, seed: int, protocol: str = "all", fold: int = 0,
                    test_n: int = 15, threads: int = 1,
-                   features: torch.nn.Module | None = None
+                   features: torch.nn.Module | None = None, freeze: bool = True
                    ) -> tuple[torch.nn.Module, dict[str, Any]]:
     """Train one deployed model (on everything, or one CV fold) with ``threads`` torch
     threads -> (model, record). ``features``: trained conv layers copied into the model and
-    kept frozen (only the layers after them learn)."""
+    kept frozen (only the layers after them learn), or, with ``freeze`` false, trained on
+    with the rest (end to end from them)."""
     torch.set_num_threads(threads)
     tr, te = cell_sets(data, protocol, fold, cfg.n, test_n)
     torch.manual_seed(seed)
     model = build_model(cfg)
     if features is not None:
         model.features.load_state_dict(features.state_dict())
-        model.features.requires_grad_(False)  # Adam skips parameters without gradients
+        if freeze:
+            model.features.requires_grad_(False)  # Adam skips parameters without gradients
     hook = retime = None
     if aug is not None:
         def hook(crops: np.ndarray, groups: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -152,7 +154,8 @@ def train_deployed(cfg: ModelConfig, train: TrainConfig, aug: AugmentConfig | No
     rec: dict[str, Any] = {"config": cfg.to_dict(), "cid": cfg.cid, "weights": weight_count(cfg),
                            "train": asdict(train), "augment": aug.to_dict() if aug else None,
                            "protocol": protocol, "fold": fold, "threads": threads,
-                           "n_train_windows": len(tr), "features_frozen": features is not None,
+                           "n_train_windows": len(tr),
+                           "features_frozen": features is not None and freeze,
                            "train_loss": hist["train_loss"],
                            "seconds": round(time.perf_counter() - t0, 2)}
     if len(te):
