@@ -106,7 +106,8 @@ def main() -> int:
     ap.add_argument("--profile", default="quick")
     ap.add_argument("--real", type=Path, default=Path("dataset/participants"))
     ap.add_argument("--reports", type=Path, default=Path("reports/simulation"))
-    ap.add_argument("--classifier", default="dataset/derived/models/lrcn.safetensors")
+    ap.add_argument("--classifier", default="dataset/derived/models",
+                    help="a model, or a models folder: the family chosen there on real hands")
     ap.add_argument("--real-bodies", type=Path, default=Path("../shared/data/real"),
                     help="folder of the real body streams (kinectron-kinect2-body/)")
     ap.add_argument("--people", type=int, default=2, help="participants of the agreement run")
