@@ -9,8 +9,12 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from pipeline.classify.background import BesideTheGrid
+from pipeline.classify.deployed.train import deploy_cli_step, generalisation_cli_step
+from pipeline.classify.model.data import load_hands
 from pipeline.classify.model.networks import paper_columns, weight_count
-from pipeline.classify.model.train import DEVICES
+from pipeline.classify.model.train import DEVICES, resolve_device
+from pipeline.classify.search.experiment import run_study
 from pipeline.classify.search.grid import (
     FAMILIES,
     SEARCHES,
@@ -19,6 +23,7 @@ from pipeline.classify.search.grid import (
     with_amp,
 )
 from pipeline.classify.search.runner import LOCAL, dask_client
+from pipeline.windows import folds
 from study import outputs
 from study.errors import UserError
 
@@ -83,7 +88,6 @@ def check_folds(prof, index):
     Episodes that cannot be split (one episode per person) leave the person-wise folds, said
     in one line; when neither split exists, a user error says what is needed.
     """
-    from pipeline.windows import folds
 
     ok, why = [], {}
     for p in prof.protocols:
@@ -142,11 +146,7 @@ def run(args: argparse.Namespace) -> int:
     if args.threads < 1:
         raise UserError(f"--threads {args.threads}: expected at least 1")
     if args.device != "auto":
-        from pipeline.classify.model.train import resolve_device
         resolve_device(args.device)  # an absent device is a one-line error before any work
-
-    from pipeline.classify.model.data import load_hands
-    from pipeline.classify.search.experiment import run_study
 
     work = args.work or Path("dataset/derived/grid") / Path(prof.name).stem
     # the generalisation figures go beside the tables, into TABLES/../figures
@@ -156,7 +156,6 @@ def run(args: argparse.Namespace) -> int:
     data = load_hands(args.hands)
     prof = check_folds(prof, data.index)
     full = set(families) == set(prof.grids) and not configs
-    from pipeline.classify.background import BesideTheGrid
 
     with dask_client(args.scheduler, args.workers, args.connect_timeout) as client:
         # the deployed models train and the unseen people render on the grid's workers
@@ -172,8 +171,6 @@ def run(args: argparse.Namespace) -> int:
             return 0
         _print_protocols(summary, families)
         if beside is not None:
-            from pipeline.classify.deployed.train import deploy_cli_step, generalisation_cli_step
-
             if not args.paper_exact:
                 deploy_cli_step(args.profile, data, args.models, args.tables, summary,
                                 prof.seed, beside.recipes)

@@ -4,15 +4,14 @@ from __future__ import annotations
 
 import argparse
 from functools import partial
-from typing import TYPE_CHECKING
 
 from pipeline.episode import MAX_FPS, MIN_FPS
-from pipeline.live.outputs import ROBOT_STATE_TOPIC, LiveTopics
+from pipeline.live.dds import dds_topic
+from pipeline.live.outputs import ROBOT_STATE_TOPIC, DdsSink, LiveBagWriter, LiveTopics
 from pipeline.live.play import MAX_WAIT_S, add_dds_arguments, open_graph
+from pipeline.live.source import LiveSource
+from pipeline.robot.kinematics import default_robot
 from study.errors import UserError
-
-if TYPE_CHECKING:
-    from pipeline.live.outputs import LiveBagWriter
 
 
 def add_live_arguments(p: argparse.ArgumentParser) -> None:
@@ -69,7 +68,6 @@ def add_live_arguments(p: argparse.ArgumentParser) -> None:
 
 def live_topics(args: argparse.Namespace) -> LiveTopics:
     """The output topics the arguments name (each checked to be a ROS 2 topic name)."""
-    from pipeline.live.dds import dds_topic
 
     names = {f: getattr(args, f"out_{f}") for f in ("target", "trajectory", "finger_array",
                                                       "finger_state", "flags")}
@@ -82,14 +80,12 @@ def live_topics(args: argparse.Namespace) -> LiveTopics:
 def live_bag_writer(args: argparse.Namespace) -> partial[LiveBagWriter]:
     """The output bag's writer with --live: the teleop bag that also logs the robot's joint
     states (called with the teleop bag writer's arguments)."""
-    from pipeline.live.outputs import LiveBagWriter
 
     return partial(LiveBagWriter, robot_topic=args.robot_state_topic)
 
 
 def live_sinks(args: argparse.Namespace, source: object, bag: object = None) -> list:
     """The sink publishing the loop's output on the graph of ``source`` (a LiveSource)."""
-    from pipeline.live.outputs import DdsSink, LiveBagWriter
 
     if not getattr(args, "live", False):
         return []
@@ -100,7 +96,6 @@ def live_sinks(args: argparse.Namespace, source: object, bag: object = None) -> 
 
 def live_summary(sinks: list) -> dict:
     """The live sinks' figures, for the run's summary (``live``)."""
-    from pipeline.live.outputs import DdsSink
 
     for s in sinks:
         if isinstance(s, DdsSink):
@@ -113,7 +108,6 @@ def live_summary(sinks: list) -> dict:
 
 
 def open_live_source(args: argparse.Namespace):  # -> LiveSource (imports cyclonedds lazily)
-    from pipeline.live.source import LiveSource
 
     for flag, v in (("--start-timeout", args.start_timeout), ("--timeout", args.timeout),
                     ("--hold-timeout", args.hold_timeout)):
@@ -132,7 +126,6 @@ def open_live_source(args: argparse.Namespace):  # -> LiveSource (imports cyclon
     if args.frames is not None and args.frames < 1:
         raise UserError(f"--frames {args.frames}: expected at least 1")
     live_topics(args)  # refused before anything starts
-    from pipeline.robot.kinematics import default_robot
 
     default_robot()  # the IK of the outputs, built before frames arrive
     graph = open_graph(args)

@@ -15,12 +15,14 @@ import sys
 import time
 from array import array
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Final
+from typing import Any, Final
 
 import numpy as np
 
 from pipeline import rosmsg
 from pipeline.live.dds import Graph, RawReader, RawWriter, deserialize
+from pipeline.live.source import LiveSource
+from pipeline.robot.kinematics import JOINT_NAMES, VP6242, default_robot
 from pipeline.teleop.loop import Step
 from pipeline.teleop.output import (
     FINGER_CLOSED_RAD,
@@ -35,10 +37,7 @@ from pipeline.teleop.output import (
     pose_msg,
 )
 from pipeline.teleop.safety import Flag
-
-if TYPE_CHECKING:
-    from pipeline.live.source import LiveSource
-    from pipeline.robot.kinematics import VP6242
+from study.atomic import atomic_path
 
 POSE: Final[str] = "geometry_msgs/msg/PoseStamped"
 TRAJECTORY: Final[str] = "trajectory_msgs/msg/JointTrajectory"
@@ -81,8 +80,6 @@ class LiveBagWriter(TeleopBagWriter):
         self.n_robot_states = 0
 
     def __enter__(self) -> LiveBagWriter:
-        from study.atomic import atomic_path
-
         tmp = self._stack.enter_context(atomic_path(self.path, suffix=".mcap"))
         self._fh = self._stack.enter_context(open(tmp, "wb"))
         topics = {**TOPIC_TYPES, **({self.robot_topic: JOINT_STATE} if self.robot_topic
@@ -132,8 +129,6 @@ class DdsSink:
     def __init__(self, graph: Graph, topics: LiveTopics = LiveTopics(), fps: float = 30.0,
                  robot: VP6242 | None = None, source: LiveSource | None = None,
                  status_every_s: float = 0.0, bag: LiveBagWriter | None = None) -> None:
-        from pipeline.robot.kinematics import JOINT_NAMES, default_robot
-
         self.topics = topics
         self.robot = robot if robot is not None else default_robot()
         self.joint_names = JOINT_NAMES

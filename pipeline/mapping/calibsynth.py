@@ -16,26 +16,25 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict
 from importlib import resources
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Final
+from typing import Any, Final
 
 import numpy as np
 
 from pipeline.arm import mirror_h
 from pipeline.episode import Episode, EpisodeMeta, write_episode
-from pipeline.generated import GENERATED_COMPRESSION
-from pipeline.kinect import JOINT, N_JOINTS
+from pipeline.generated import GENERATED_COMPRESSION, previous_files, remove_stale
+from pipeline.hands import CropConfig, crop_hand
+from pipeline.kinect import FPS, JOINT, KINECT_V2, N_JOINTS, Intrinsics
 from pipeline.mapping.config import CalibSynthConfig, MappingConfig
 from pipeline.mapping.session import N_KEYPOSES, STRETCH_PROMPT
 from pipeline.robot.keyposes import default_robot_keyposes, read_keypose_csv
+from pipeline.synth.body import BodyPose, pose_body, skeleton
+from pipeline.synth.episodes import room
 from pipeline.synth.handbank import render_window, room_planes
+from pipeline.synth.participants import SimParticipant
+from pipeline.synth.people import Person, sample_people
+from pipeline.synth.render import SensorModel, render_background, sensor_depth_mm, splat_capsules
 from study.atomic import write_json
-
-if TYPE_CHECKING:
-    from pipeline.hands import CropConfig
-    from pipeline.kinect import Intrinsics
-    from pipeline.synth.body import BodyPose
-    from pipeline.synth.participants import SimParticipant
-    from pipeline.synth.people import Person
 
 GENERATOR: Final[str] = "pipeline.mapping.calibsynth/1"
 MANIFEST: Final[str] = "manifest.json"
@@ -116,7 +115,6 @@ def plan_attempts(person: Person, cfg: CalibSynthConfig) -> list[dict[str, Any]]
 def generate_session(person: Person, attempt: dict[str, Any],
                      cfg: MappingConfig) -> tuple[Episode, np.ndarray]:
     """One calibration session of ``person``: the episode and the intended keyposes (16, 3)."""
-    from pipeline.synth.body import BodyPose, skeleton  # the body model is only needed here
 
     sc = cfg.synth
     rng = np.random.default_rng(np.random.SeedSequence([person.seed, 0xCA1B,
@@ -217,8 +215,6 @@ def hand_prompt_plan(person: Person, X: np.ndarray, mirror: bool, rng: np.random
 
 def _hand_prompt_poses(person: Person, rng: np.random.Generator, hand: np.ndarray,
                        closure: np.ndarray) -> list[BodyPose]:
-    from pipeline.synth.body import BodyPose
-
     T = len(hand)
     tremor = _ou(rng, (T, 3), 0.003, 8.0)
     roll = np.deg2rad(rng.normal(0, 8)) + _ou(rng, (T, 1), np.deg2rad(10), 25.0)[:, 0]
@@ -231,15 +227,6 @@ def _hand_prompt_poses(person: Person, rng: np.random.Generator, hand: np.ndarra
 def generate_hand_prompts(person: Person, cfg: MappingConfig) -> Episode:
     """The hand-prompt recording of ``person``: a kind ``hands`` episode (depth + joints)
     whose ``/hand_state/label`` is the prompted state (absent between prompts)."""
-    from pipeline.kinect import FPS, KINECT_V2
-    from pipeline.synth.body import pose_body
-    from pipeline.synth.episodes import room
-    from pipeline.synth.render import (
-        SensorModel,
-        render_background,
-        sensor_depth_mm,
-        splat_capsules,
-    )
 
     rng = np.random.default_rng(np.random.SeedSequence([person.seed, 0xCA1B, 0x4A4D]))
     X = person_keyposes(person, rng, cfg.synth)
@@ -275,8 +262,6 @@ def hand_prompt_windows(participant: SimParticipant, cfg: MappingConfig
     the simulation's hand bank): per frame (depth mm, joints, window intrinsics), and the
     prompt (T,). The windows can be cut with any crop (:func:`crop_windows`), as a recording
     can be re-cropped."""
-    from pipeline.kinect import FPS
-    from pipeline.synth.render import SensorModel
 
     person = participant.person
     rng = np.random.default_rng(np.random.SeedSequence([person.seed, 0xCA1B, 0x4A4D]))
@@ -294,7 +279,6 @@ def hand_prompt_windows(participant: SimParticipant, cfg: MappingConfig
 def crop_windows(windows: list[tuple[np.ndarray, np.ndarray, Intrinsics]],
                  crop_cfg: CropConfig | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Crops (T, 50, 50) and valid (T,) of rendered windows (:func:`hand_prompt_windows`)."""
-    from pipeline.hands import CropConfig, crop_hand
 
     ccfg = crop_cfg if crop_cfg is not None else CropConfig()
     crops = np.zeros((len(windows), ccfg.size, ccfg.size), dtype=np.uint8)
@@ -337,8 +321,6 @@ def synthesize(out: Path, cfg: MappingConfig, n_people: int, seed: int,
 
     hand_prompts: also write each participant's hand-prompt recording ``<pid>_hand.mcap``.
     """
-    from pipeline.generated import previous_files, remove_stale
-    from pipeline.synth.people import sample_people
 
     out.mkdir(parents=True, exist_ok=True)
     before = previous_files(out, MANIFEST, ("sessions", "hand_prompts"))

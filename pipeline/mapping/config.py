@@ -8,6 +8,7 @@ from typing import Annotated, Any, Literal
 
 from annotated_types import Interval, Len
 
+from pipeline.kinect import JOINT
 from pipeline.profiles import Label, Probability, Seed, build_config
 from study.errors import UserError
 
@@ -127,8 +128,6 @@ class MappingConfig:
     compare: CompareConfig = field(default_factory=CompareConfig)
 
     def __post_init__(self) -> None:
-        from pipeline.kinect import JOINT
-
         if self.hand_joint not in JOINT:
             raise UserError(f"mapping.hand_joint = {self.hand_joint!r}; expected a Kinect joint "
                             "name such as HandRight or HandLeft")

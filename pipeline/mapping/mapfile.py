@@ -19,6 +19,7 @@ import numpy as np
 from pipeline.arm import arm_vector
 from pipeline.mapping.napm import NaiveAffineMap
 from pipeline.mapping.tps import ThinPlateSpline
+from pipeline.robot.workspace import RobotWorkspace
 from study.atomic import write_json
 from study.errors import UserError
 from study.ids import check_id
@@ -26,8 +27,6 @@ from study.jsonio import read_json
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike
-
-    from pipeline.robot.workspace import RobotWorkspace
 
 FORMAT: Final[str] = "tps-lrcn-teleop/pose-map"
 VERSION: Final[str] = "1.0"
@@ -84,7 +83,6 @@ class PoseMap:
 
     def workspace(self, spacing: float = 0.005) -> RobotWorkspace:
         """The RobotWorkspace bounded by this map's robot keyposes (shape stored with it)."""
-        from pipeline.robot.workspace import RobotWorkspace
 
         return RobotWorkspace(self.robot_keyposes, str(self.extra.get("workspace_shape",
                                                                       "loft")), spacing)

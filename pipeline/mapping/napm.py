@@ -20,11 +20,10 @@ import numpy as np
 
 from pipeline.arm import arm_length, mirror_h, tracked
 from pipeline.mapping._checks import MappingError
+from pipeline.robot.workspace import RobotWorkspace
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike
-
-    from pipeline.robot.workspace import RobotWorkspace
 
 # robot axis k is driven by normalised hand axis _SRC[k] (x <- u_z, y <- u_x, z <- u_y)
 _SRC = np.array([2, 0, 1])

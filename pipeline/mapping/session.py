@@ -123,7 +123,7 @@ def holds_from_episode(ep: Episode, cfg: MappingConfig, where: str = "") -> Cali
 def read_session(path: str | os.PathLike[str], cfg: MappingConfig) -> CalibrationSession:
     """Read a calibration MCAP and extract its keyposes."""
     path = Path(path)
-    from pipeline.episode import read_episode
+    from pipeline.episode import read_episode  # the MCAP stack: see TYPE_CHECKING above
 
     ep = read_episode(path, kind="calibration")
     return holds_from_episode(ep, cfg, str(path))

@@ -16,6 +16,7 @@ from typing import Final
 import numpy as np
 from scipy.spatial import Delaunay, cKDTree
 
+from pipeline.robot.keyposes import default_robot_keyposes
 from pipeline.robot.kinematics import VP6242, default_robot
 from study.errors import UserError
 
@@ -175,7 +176,6 @@ _DEFAULT: dict[tuple[str, float], RobotWorkspace] = {}
 
 def default_workspace(shape: str = "loft", spacing: float = 0.005) -> RobotWorkspace:
     """The workspace of the default robot keyposes, built once per process and shape."""
-    from pipeline.robot.keyposes import default_robot_keyposes
 
     key = (shape, spacing)
     if key not in _DEFAULT:

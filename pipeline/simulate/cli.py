@@ -13,9 +13,41 @@ from typing import Any
 import numpy as np
 
 from pipeline.cli import add_force_argument
+from pipeline.mapping.mapfile import load_map
+from pipeline.profiles import load_section_config
+from pipeline.simulate.cohort import (
+    IDEAL_POOL_DIR,
+    POOL_DIR,
+    POOL_FILE,
+    Resources,
+    attempt_rng,
+    calibrate,
+    cohort_classifier,
+    cohort_workspace,
+    default_classifier,
+    draw_cohort,
+    fitted_calibrations,
+    hand_calibration,
+    natural_index,
+    read_fitted_calibrations,
+    write_cohort,
+    write_pool,
+)
+from pipeline.simulate.config import SimulateConfig, read_cohort_record
+from pipeline.simulate.fit import write_fit
+from pipeline.simulate.fits import run_fit
+from pipeline.simulate.gripper import IdealHandState, ReplayHandState, closure_shift, record_bank
+from pipeline.simulate.maps import MAPPINGS, from_pose_map
+from pipeline.simulate.scene import load_scene
+from pipeline.simulate.tasks import get_task
+from pipeline.simulate.trial import Attempt, AttemptRunner, History, RunnerConfig
+from pipeline.synth.participants import sample_participants
+from pipeline.teleop.config import TeleopConfig
 from study import outputs
 from study.atomic import write_json
 from study.errors import UserError
+from study.folders import load_root
+from study.vocabulary import mapping_name
 
 DEFAULT_OUT = Path("dataset/derived/simulated")
 DEFAULT_REPORTS = Path("reports/simulation")
@@ -79,9 +111,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _config(args: argparse.Namespace) -> Any:
-    from pipeline.profiles import load_section_config
-    from pipeline.simulate.config import SimulateConfig
-
     cfg = load_section_config(args.profile, "simulate", SimulateConfig)
     changes: dict[str, Any] = {}
     if args.seed is not None:
@@ -96,16 +125,12 @@ def _config(args: argparse.Namespace) -> Any:
 
 
 def _resources(args: argparse.Namespace, cfg: Any) -> Any:
+    # the classify package loads torch: not for the commands that run no classifier
     from pipeline.classify.deployed.load import deployed_model, load_classifier
-    from pipeline.simulate.cohort import Resources, default_classifier
-    from pipeline.simulate.scene import load_scene
 
     scene = load_scene(args.scene)
     clf = None
     if cfg.hand_source == "classifier":
-        from pipeline.profiles import load_section_config
-        from pipeline.teleop.config import TeleopConfig
-
         clf = str(deployed_model(args.classifier or default_classifier()))
         # refuse a missing model before any work starts; the hand crops are cut as the
         # teleop loop cuts them, so the model must fit that
@@ -115,8 +140,6 @@ def _resources(args: argparse.Namespace, cfg: Any) -> Any:
 
 
 def _cohort(args: argparse.Namespace) -> int:
-    from pipeline.simulate.cohort import draw_cohort, write_cohort
-
     outputs.claim_dir(args.out, "pipeline simulate cohort")
     cfg = _config(args)
     res = _resources(args, cfg)
@@ -131,18 +154,6 @@ def _cohort(args: argparse.Namespace) -> int:
 
 
 def _pool(args: argparse.Namespace) -> int:
-    from pipeline.simulate.cohort import (
-        IDEAL_POOL_DIR,
-        POOL_DIR,
-        draw_cohort,
-        fitted_calibrations,
-        natural_index,
-        read_fitted_calibrations,
-        write_pool,
-    )
-    from pipeline.simulate.config import read_cohort_record
-    from study.folders import load_root
-
     outputs.claim_dir(args.cohort, "pipeline simulate pool", flag="--cohort")
     cohort, cfg = read_cohort_record(args.cohort, _config(args), args.hand_source)
     people = load_root(args.cohort / "participants", source="simulated")
@@ -181,8 +192,6 @@ def _remove_stale(folder: Path) -> None:
     """Remove an ideal-hand pool of an earlier configuration (only what ``pool`` writes)."""
     import shutil
 
-    from pipeline.simulate.cohort import POOL_FILE
-
     if (folder / POOL_FILE).is_file():
         shutil.rmtree(folder)
 
@@ -193,27 +202,6 @@ def _trial(args: argparse.Namespace) -> int:
         if path is not None:
             outputs.claim_file(path, "pipeline simulate trial", force=args.force,
                                inputs=inputs, flag=flag)
-    from pipeline.mapping.mapfile import load_map
-    from pipeline.profiles import load_section_config
-    from pipeline.simulate.cohort import (
-        attempt_rng,
-        calibrate,
-        cohort_classifier,
-        cohort_workspace,
-        hand_calibration,
-    )
-    from pipeline.simulate.gripper import (
-        IdealHandState,
-        ReplayHandState,
-        closure_shift,
-        record_bank,
-    )
-    from pipeline.simulate.maps import MAPPINGS, from_pose_map
-    from pipeline.simulate.tasks import get_task
-    from pipeline.simulate.trial import Attempt, AttemptRunner, History, RunnerConfig
-    from pipeline.synth.participants import sample_participants
-    from pipeline.teleop.config import TeleopConfig
-    from study.vocabulary import mapping_name
 
     task = get_task(args.task)
     mapping_arg = mapping_name(args.mapping, "--mapping")
@@ -255,7 +243,7 @@ def _trial(args: argparse.Namespace) -> int:
     if args.json is not None:
         write_json(args.json, record)
     if args.rrd is not None:
-        from pipeline.viz.trial import log_trial
+        from pipeline.viz.trial import log_trial  # rerun: only with --rrd
 
         joints = quats = None
         if frames:
@@ -268,13 +256,11 @@ def _trial(args: argparse.Namespace) -> int:
 
 
 def _scene(args: argparse.Namespace) -> int:
-    from pipeline.simulate.scene import load_scene
-
     scene = load_scene(args.file)
     for name, p in scene.targets().items():
         print(f"{name}: {np.round(p, 4).tolist()}")
     if args.physics or args.urdf is not None:
-        from pipeline.simulate.physics.check import check_physics_scene
+        from pipeline.simulate.physics.check import check_physics_scene  # loads mujoco
 
         check_physics_scene(scene, args.urdf)
     print(f"scene ok: {scene.source}", file=sys.stderr)
@@ -282,10 +268,6 @@ def _scene(args: argparse.Namespace) -> int:
 
 
 def _fit(args: argparse.Namespace) -> int:
-    from pipeline.simulate.fit import write_fit
-    from pipeline.simulate.fits import run_fit
-    from pipeline.simulate.scene import load_scene
-
     outputs.claim_dir(args.out, "pipeline simulate fit", inputs=[args.real])
     cfg = _config(args)
     fc = dataclasses.replace(cfg.fit, jobs=cfg.jobs) if args.jobs is not None else cfg.fit

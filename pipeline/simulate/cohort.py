@@ -23,6 +23,19 @@ from typing import Any, Final
 import numpy as np
 import pandas as pd
 
+from pipeline.kinect import FPS
+from pipeline.mapping.calibsynth import (
+    crop_windows,
+    generate_session,
+    hand_prompt_windows,
+    plan_attempts,
+)
+from pipeline.mapping.config import MappingConfig
+from pipeline.mapping.fit_maps import calibrate_participant
+from pipeline.mapping.mapfile import map_from_dict, save_map
+from pipeline.mapping.session import holds_from_episode
+from pipeline.profiles import load_section_config
+from pipeline.robot.keyposes import default_robot_keyposes
 from pipeline.simulate.config import COHORT_FILE, SimulateConfig
 from pipeline.simulate.gripper import (
     IdealHandState,
@@ -43,8 +56,13 @@ from pipeline.simulate.trial import (
     next_caution,
 )
 from pipeline.synth.participants import SimParticipant, sample_participants
+from pipeline.teleop.clamp import GridClamp
+from pipeline.teleop.components import robot_workspace
+from pipeline.teleop.config import TeleopConfig
 from study.atomic import atomic_dir, write_json
 from study.errors import UserError
+from study.folders import load_root, write_participant
+from study.jsonio import read_json, read_json_object
 
 SIMULATOR: Final[str] = "pipeline.simulate/1"
 POOL_DIR: Final[str] = "pool"  # more participants for the power analysis (simulate pool)
@@ -68,12 +86,6 @@ class Resources:
 
 def cohort_workspace(profile: str) -> tuple[Any, Any]:
     if "workspace" not in _CACHE:
-        from pipeline.mapping.config import MappingConfig
-        from pipeline.profiles import load_section_config
-        from pipeline.robot.keyposes import default_robot_keyposes
-        from pipeline.teleop.clamp import GridClamp
-        from pipeline.teleop.components import robot_workspace
-
         mcfg = load_section_config(profile, "mapping", MappingConfig)
         ws = robot_workspace(default_robot_keyposes(), mcfg.workspace_shape,
                              mcfg.workspace_spacing_m)
@@ -84,7 +96,7 @@ def cohort_workspace(profile: str) -> tuple[Any, Any]:
 def cohort_classifier(path: str, tcfg: Any) -> Any:
     """The classifier at ``path`` (one per process), checked against the teleop crop."""
     if _CACHE.get("model_path") != path:
-        from pipeline.classify.deployed.load import load_classifier
+        from pipeline.classify.deployed.load import load_classifier  # the package loads torch
 
         _CACHE["model"] = load_classifier(path, tcfg.crop, tcfg.window, torch_threads=1)
         _CACHE["model_path"] = path
@@ -96,12 +108,6 @@ def calibrate(sp: SimParticipant, profile: str) -> tuple[Any, list[dict[str, Any
 
     Raises :class:`UserError` when no attempt is accepted.
     """
-    from pipeline.mapping.calibsynth import generate_session, plan_attempts
-    from pipeline.mapping.config import MappingConfig
-    from pipeline.mapping.fit_maps import calibrate_participant
-    from pipeline.mapping.session import holds_from_episode
-    from pipeline.profiles import load_section_config
-    from pipeline.robot.keyposes import default_robot_keyposes
 
     mcfg = load_section_config(profile, "mapping", MappingConfig)
     plan = plan_attempts(sp.person, mcfg.synth)
@@ -126,7 +132,6 @@ def fitted_calibrations(records: list[dict[str, Any]]) -> dict[str, dict[str, An
 
 def read_fitted_calibrations(folder: Path) -> dict[str, dict[str, Any]]:
     """:func:`fitted_calibrations` of a written cohort (``records/`` and ``maps/``)."""
-    from study.jsonio import read_json, read_json_object
 
     out = []
     for path in sorted((folder / "records").glob("[!.]*.json")):
@@ -146,7 +151,6 @@ def participant_calibration(sp: SimParticipant, res: Resources) -> tuple[Any, li
     """The participant's map and verdicts: the one in ``res.calibrations`` when it is this
     person's (the calibration is deterministic for the person and the profile: fitting it
     again gives the same map), else :func:`calibrate`."""
-    from pipeline.mapping.mapfile import map_from_dict
 
     known = (res.calibrations or {}).get(sp.pid)
     if known is not None and known["seed"] == int(sp.person.seed):
@@ -158,17 +162,13 @@ def hand_calibration(sp: SimParticipant, res: Resources, tcfg: Any) -> tuple[Any
     """The participant's hand calibration (open/closed prompts at three keyposes, classified
     by the trial's classifier): the teleop configuration with the user's crop scale and
     threshold (:func:`pipeline.classify.evaluation.adapt.calibrate_prompts`), and its record."""
-    from pipeline.classify.evaluation.adapt import (
+    from pipeline.classify.evaluation.adapt import (  # the classify package loads torch
         calibrate_prompts,
         gripper_for,
         model_info,
         model_reference_fill,
         scaled_crop,
     )
-    from pipeline.kinect import FPS
-    from pipeline.mapping.calibsynth import crop_windows, hand_prompt_windows
-    from pipeline.mapping.config import MappingConfig
-    from pipeline.profiles import load_section_config
 
     windows, prompt = hand_prompt_windows(
         sp, load_section_config(res.mapping_profile, "mapping", MappingConfig))
@@ -205,8 +205,6 @@ def run_participant(index: int, sp: SimParticipant, res: Resources,
 
     keep: (task, mapping) whose first attempt's full result is returned under ``"kept"``.
     """
-    from pipeline.profiles import load_section_config
-    from pipeline.teleop.config import TeleopConfig
 
     cfg, scene = res.cfg, res.scene
     pm, verdicts = participant_calibration(sp, res)
@@ -340,7 +338,6 @@ def write_cohort(out: Path, records: list[dict[str, Any]], excluded: list[dict[s
                  cfg: SimulateConfig, profile: str, classifier: str | None,
                  scene: Scene) -> dict[str, Any]:
     """Participant folders, records, maps and cohort.json under ``out``, atomically."""
-    from pipeline.mapping.mapfile import map_from_dict, save_map
 
     write_participants(out / "participants", records, profile, cfg.seed)
     with atomic_dir(out / "records") as tmp:
@@ -366,7 +363,6 @@ def write_participants(folder: Path, records: list[dict[str, Any]], profile: str
                        seed: int) -> None:
     """The records' participant folders (study.folders schema), replacing ``folder``
     atomically, then read back as the analysis reads them."""
-    from study.folders import load_root, write_participant
 
     with atomic_dir(folder) as tmp:
         for rec in records:

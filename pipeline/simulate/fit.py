@@ -23,8 +23,18 @@ from typing import Any, Final
 import numpy as np
 import pandas as pd
 
+from pipeline.mapping.mapfile import map_from_dict
+from pipeline.profiles import load_section_config
+from pipeline.simulate.cohort import attempt_rng, calibrate, cohort_workspace, plan_factor
 from pipeline.simulate.config import FitConfig, SimulateConfig
+from pipeline.simulate.gripper import IdealHandState, closure_shift
+from pipeline.simulate.maps import MAPPINGS, from_pose_map
+from pipeline.simulate.tasks import MAX_ATTEMPTS, TASKS
+from pipeline.simulate.trial import Attempt, AttemptRunner, History, RunnerConfig, next_caution
+from pipeline.teleop.config import TeleopConfig
+from study.atomic import atomic_path, write_json
 from study.errors import UserError
+from study.folders import load_root, trials_frame
 
 COHORT_N: Final[int] = 5  # the paper's participants
 ATM: Final[dict[int, int]] = {1: 4, 2: 12, 3: 8, 4: 8, 5: 8}  # paper §7.2
@@ -41,8 +51,6 @@ def paper_targets(root: Path) -> dict[str, Any]:
     """Per mapping: median/atm (5,) per task, failed attempts (5,), attempts (5,)."""
     # the study contract's reader (the simulation does not import analysis); the timed
     # duration of a task is its successful attempt's, as in analysis.stats.outcomes
-    from study.folders import load_root, trials_frame
-
     people = [p for p in load_root(root, source=("real", "example"))  # an added example
               if p.info.source == "real"]                             # is not a participant
     if not people:
@@ -132,7 +140,6 @@ def pace_factor(sp: Any, spread: float) -> float:
 
 def accepted_map(args: tuple[Any, str]) -> Any:
     """The participant's accepted pose map, None if the QA accepted none (then left out)."""
-    from pipeline.simulate.cohort import calibrate
 
     try:
         # as its map-file dict: a pickled PoseMap's TPS predicts wrongly after unpickling
@@ -145,14 +152,6 @@ def _session(args: tuple[Any, Any, dict[str, float], str, SimulateConfig, Any, s
              ) -> dict[str, Any]:
     """One participant's session of ``mapping`` at θ: per task duration (NaN: 3 failures),
     failed attempts."""
-    from pipeline.mapping.mapfile import map_from_dict
-    from pipeline.profiles import load_section_config
-    from pipeline.simulate.cohort import attempt_rng, cohort_workspace, plan_factor
-    from pipeline.simulate.gripper import IdealHandState, closure_shift
-    from pipeline.simulate.maps import MAPPINGS, from_pose_map
-    from pipeline.simulate.tasks import MAX_ATTEMPTS, TASKS
-    from pipeline.simulate.trial import Attempt, AttemptRunner, History, RunnerConfig, next_caution
-    from pipeline.teleop.config import TeleopConfig
 
     sp, pm_doc, theta, mapping, cfg, scene, profile = args
     pm = map_from_dict(pm_doc, sp.pid)
@@ -404,8 +403,6 @@ def figure(doc: dict[str, Any], path: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from study.atomic import atomic_path
-
     loto = doc.get("joint", {}).get("loto")
     fig, axes = plt.subplots(1, 3 if loto else 2, figsize=(13 if loto else 9, 3.6))
     for ax, key in zip(axes, ("tps_from_na", "na_from_tps"), strict=False):
@@ -454,7 +451,6 @@ def figure(doc: dict[str, Any], path: Path) -> Path:
 
 def write_fit(doc: dict[str, Any], out: Path) -> list[Path]:
     """fit.json, fit.csv (the table) and fit.png (the figure) under ``out``."""
-    from study.atomic import atomic_path, write_json
 
     out.mkdir(parents=True, exist_ok=True)
     write_json(out / "fit.json", doc)

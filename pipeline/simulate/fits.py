@@ -16,12 +16,12 @@ from typing import Any
 from pipeline.simulate.config import FitConfig, SimulateConfig
 from pipeline.simulate.fit import Pool, accepted_map, fit_and_predict, model_says, paper_targets
 from pipeline.simulate.loto import joint_section, overall_effect
+from pipeline.synth.participants import sample_participants
 
 
 def run_fit(cfg: SimulateConfig, fc: FitConfig, real_root: Path, scene: Any,
             profile: str) -> dict[str, Any]:
     """Both directions and what the NA-PM fit says; sessions dropped from the record."""
-    from pipeline.synth.participants import sample_participants
 
     targets = paper_targets(real_root)
     if fc.world is not None:

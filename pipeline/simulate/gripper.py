@@ -18,7 +18,9 @@ from typing import Protocol
 
 import numpy as np
 
+from pipeline.arm import arm_vector
 from pipeline.kinect import FPS
+from pipeline.synth.body import BodyPose, skeleton
 from pipeline.synth.handbank import (
     CLOSED,
     CLOSING,
@@ -27,6 +29,7 @@ from pipeline.synth.handbank import (
     render_bank,
     smoothstep_closure,
 )
+from study.atomic import atomic_path
 from study.errors import UserError
 
 
@@ -96,8 +99,6 @@ class HandBank:
                 "hold_flips_per_s": float(flips / max(hold.sum() / FPS, 1e-9))}
 
     def save(self, path: Path) -> None:
-        from study.atomic import atomic_path
-
         with atomic_path(path, suffix=".npz") as tmp:
             with open(tmp, "wb") as fh:
                 np.savez(fh, closure=self.closure, p=self.p, phase=self.phase,
@@ -158,8 +159,6 @@ def closure_shift(person: object, levels: int = 11) -> np.ndarray:
 
     Measured on the body model: arm_vector(skeleton(closure=c)) - arm_vector(closure=0).
     """
-    from pipeline.arm import arm_vector
-    from pipeline.synth.body import BodyPose, skeleton
 
     u = np.array([-0.05, -0.15, 0.35])
     base = arm_vector(skeleton(person, BodyPose(hand_rs=u, closure=0.0)))

@@ -18,7 +18,9 @@ from typing import Any, Final, Protocol
 
 import numpy as np
 
+from pipeline.robot.workspace import default_workspace
 from study.errors import UserError
+from study.jsonio import read_json
 
 FORMAT: Final[str] = "tps-lrcn-teleop/task-scene"
 VERSION: Final[int] = 1
@@ -321,8 +323,6 @@ _WS: list[Workspace] = []
 
 def _default_workspace() -> Workspace:
     if not _WS:
-        from pipeline.robot.workspace import default_workspace
-
         _WS.append(default_workspace())
     return _WS[0]
 
@@ -333,6 +333,5 @@ def load_scene(path: str | os.PathLike[str] | None = None,
     path = Path(path) if path is not None else DEFAULT_SCENE
     if not path.is_file():
         raise UserError(f"{path}: no such scene file")
-    from study.jsonio import read_json
 
     return scene_from_dict(read_json(path), workspace, str(path))

@@ -21,6 +21,7 @@ from annotated_types import Interval, Len
 from pipeline.profiles import Probability
 from pipeline.synth.body import HandShape
 from pipeline.synth.people import Person
+from pipeline.synth.render import SENSORS
 from study.errors import UserError
 
 Distance = Annotated[float, Interval(ge=0.2, le=10.0)]  # metres from the camera
@@ -72,8 +73,6 @@ class DomainConfig:
     #                        weight (None: kinect_v2)
 
     def __post_init__(self) -> None:
-        from pipeline.synth.render import SENSORS
-
         bad = [s for s in (self.sensors or {}) if s not in SENSORS]
         if bad:
             raise UserError(f"synth.domain.sensors: unknown sensor profile(s) {bad}; expected "

@@ -8,14 +8,11 @@ about two grid spacings inside the exact boundary, on the safe side.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 from scipy.ndimage import binary_erosion
 from scipy.spatial import cKDTree
 
-if TYPE_CHECKING:
-    from pipeline.robot.workspace import RobotWorkspace
+from pipeline.robot.workspace import RobotWorkspace
 
 
 class GridClamp:

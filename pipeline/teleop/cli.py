@@ -20,6 +20,13 @@ from typing import Any, Final
 
 from pipeline.cli import add_force_argument
 from pipeline.episode import open_episode
+from pipeline.live.cli import (
+    add_live_arguments,
+    live_bag_writer,
+    live_sinks,
+    live_summary,
+    open_live_source,
+)
 from pipeline.profiles import load_section_config
 from pipeline.teleop.components import load_mapping, load_streaming_classifier
 from pipeline.teleop.config import TeleopConfig
@@ -78,7 +85,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--device", choices=("auto", "cpu", "cuda", "mps"), default="auto",
                    help="where the classifier runs: auto (CUDA when torch sees it), cpu, cuda, "
                         "mps")
-    from pipeline.live.cli import add_live_arguments
 
     add_live_arguments(p)
 
@@ -181,8 +187,6 @@ def choose_replay(episodes: list[Path], listed: dict[str, Any] | None) -> Path |
 def open_source(args: argparse.Namespace, episode: Path | None) -> FrameSource:
     """The frame source the arguments ask for."""
     if getattr(args, "live", False):
-        from pipeline.live.cli import open_live_source
-
         return open_live_source(args)
     return ReplaySource(episode, realtime=args.realtime, speed=args.speed)
 
@@ -230,7 +234,7 @@ def run(args: argparse.Namespace) -> int:
               file=sys.stderr)
     from dataclasses import replace
 
-    from pipeline.classify.evaluation.adapt import teleop_hand
+    from pipeline.classify.evaluation.adapt import teleop_hand  # the package loads torch
 
     gripper, crop, hand_cal = teleop_hand(cfg.gripper, cfg.crop, args.map, args.classifier)
     cfg = replace(cfg, gripper=gripper, crop=crop)  # the user's hand calibration
@@ -247,15 +251,12 @@ def run(args: argparse.Namespace) -> int:
     sinks: list[Any] = []
     viz = None
     if args.rrd or args.spawn:
-        from pipeline.viz.teleop import RerunSink
+        from pipeline.viz.teleop import RerunSink, blueprint  # rerun: only when asked
 
         name = args.out.stem
         viz = RerunSink(args.rrd, name, keyposes=loaded.workspace.workspace.keyposes)
         if viewer is not None:  # rr.spawn would bind every interface: our own, on loopback
-            from pipeline.viz.teleop import blueprint
-
             viz.rec.connect_grpc(spawn_viewer(viewer), default_blueprint=blueprint())
-    from pipeline.live.cli import live_bag_writer, live_sinks, live_summary
 
     writer = live_bag_writer(args) if args.live else TeleopBagWriter
     with writer(args.out, meta=inputs) as bag:

@@ -15,6 +15,11 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.mapping.config import MappingConfig
+from pipeline.mapping.mapfile import load_map
+from pipeline.profiles import load_section_config
+from pipeline.robot.keyposes import default_robot_keyposes
+from pipeline.robot.workspace import RobotWorkspace, default_workspace
 from pipeline.teleop.clamp import GridClamp
 from pipeline.teleop.config import TeleopConfig
 from pipeline.teleop.control import ArmMapping
@@ -26,7 +31,7 @@ def load_streaming_classifier(path: str | os.PathLike[str], cfg: TeleopConfig,
                               device: str | None = None) -> Any:
     """A :class:`pipeline.classify.StreamingClassifier` for the model at ``path``, checked
     against the loop's crop and window (:func:`pipeline.classify.deployed.load.load_classifier`)."""
-    from pipeline.classify import StreamingClassifier
+    from pipeline.classify import StreamingClassifier  # the classify package loads torch
     from pipeline.classify.deployed.load import load_classifier
 
     return StreamingClassifier(load_classifier(path, cfg.crop, cfg.window, cfg.torch_threads,
@@ -54,9 +59,6 @@ def load_mapping(path: str | os.PathLike[str], which: str, force: bool = False,
     one bounded by the map's robot keyposes, of the shape stored with the map (else the
     profile's ``mapping.workspace_shape``) and the profile's grid step.
     """
-    from pipeline.mapping.config import MappingConfig
-    from pipeline.mapping.mapfile import load_map
-    from pipeline.profiles import load_section_config
 
     which = mapping_name(which)
     path = Path(path)
@@ -77,8 +79,6 @@ def load_mapping(path: str | os.PathLike[str], which: str, force: bool = False,
 
 def robot_workspace(keyposes: np.ndarray, shape: str, spacing: float) -> Any:
     """The RobotWorkspace bounded by ``keyposes``; the default keyposes' is built once."""
-    from pipeline.robot.keyposes import default_robot_keyposes
-    from pipeline.robot.workspace import RobotWorkspace, default_workspace
 
     if np.array_equal(keyposes, default_robot_keyposes()):
         return default_workspace(shape, spacing)

@@ -16,20 +16,18 @@ import time
 from array import array
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Final, Protocol
+from typing import Any, Final, Protocol
 
 import numpy as np
 
 from pipeline.arm import arm_vector
+from pipeline.episode import Frame
 from pipeline.hands import Crop, crop_hand
 from pipeline.kinect import Intrinsics
 from pipeline.teleop.config import TeleopConfig
 from pipeline.teleop.control import CONTROL_STAGES, ArmMapping, ControlLaw
 from pipeline.teleop.safety import Flag, InterventionCounts, Workspace
 from pipeline.teleop.sources import FrameSource, NoFrame, SourceStopped
-
-if TYPE_CHECKING:
-    from pipeline.episode import Frame
 
 __all__ = ["COMPUTE_STAGES", "SPANS", "ArmMapping", "HandStateModel", "LatencyLog", "LoopResult",
            "Sink", "Step", "TeleopLoop", "run_loop"]

@@ -25,6 +25,7 @@ from mcap_ros2.decoder import DecoderFactory
 from pipeline import rosmsg
 from pipeline.teleop.loop import Step
 from pipeline.teleop.safety import Flag
+from study.atomic import atomic_path
 from study.errors import UserError
 
 FORMAT: Final[str] = "tps-lrcn-teleop/teleop-output"
@@ -92,8 +93,6 @@ class TeleopBagWriter:
         self.n_written = 0
 
     def __enter__(self) -> TeleopBagWriter:
-        from study.atomic import atomic_path
-
         tmp = self._stack.enter_context(atomic_path(self.path, suffix=".mcap"))
         self._fh = self._stack.enter_context(open(tmp, "wb"))
         # schemas in sorted order, so the same run writes the same bytes, as episodes do;

@@ -15,6 +15,7 @@ import numpy as np
 import rerun as rr
 from scipy.spatial.transform import Rotation
 
+from pipeline.robot.kinematics import default_robot
 from pipeline.simulate.physics.gripper_2f85 import HALF_STROKE
 from pipeline.simulate.physics.mjcf import LINK_RADIUS, read_urdf
 from pipeline.simulate.rule_world import BODY_HALF_XY_M, PAD_WIDTH_M
@@ -41,7 +42,6 @@ def link_poses(Q: np.ndarray, urdf: str | Path | None = None) -> tuple[np.ndarra
 
 def joints_from_tcp(tcp: np.ndarray) -> np.ndarray:
     """Gripper-down IK (yaw 0) of a gripper path (n, 3); unreachable rows keep the last."""
-    from pipeline.robot.kinematics import default_robot
 
     Q, ok = default_robot().down_ik(np.asarray(tcp, float))
     for i in range(len(Q)):

@@ -4,15 +4,15 @@ the simulated joint states, :mod:`pipeline.viz.robot`), cubes and gripper in rob
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Final
+from typing import Any, Final
 
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-if TYPE_CHECKING:
-    from pipeline.simulate.scene import Scene
-    from pipeline.simulate.trial import AttemptResult
+from pipeline.simulate.scene import Scene
+from pipeline.simulate.trial import AttemptResult
+from pipeline.viz import robot as viz_robot
 
 APP_ID: Final[str] = "tps_lrcn_teleop"
 _CIRCLE: Final[int] = 48
@@ -73,7 +73,6 @@ def log_trial(result: AttemptResult, scene: Scene, out: str | Path, name: str = 
     joints: (k, 6) simulated joint states (physics world); None: the gripper-down IK of the
     gripper path (rule world). cube_quats: (k, c, 4) wxyz cube orientations (physics).
     """
-    from pipeline.viz import robot as viz_robot
 
     lg = result.log
     if not len(lg.get("tcp", [])):

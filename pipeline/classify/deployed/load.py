@@ -9,12 +9,13 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
+from pipeline.classify.model.modelfile import load_model, read_meta
+from pipeline.classify.model.networks import CROP
+from pipeline.hands import CropConfig
 from study.errors import UserError
-
-if TYPE_CHECKING:
-    from pipeline.hands import CropConfig
+from study.jsonio import read_json_object
 
 
 def check_classifier(meta: dict[str, Any], n: int, crop: CropConfig, window: int | None,
@@ -25,7 +26,6 @@ def check_classifier(meta: dict[str, Any], n: int, crop: CropConfig, window: int
     :class:`pipeline.hands.CropConfig`; window: the window length the consumer requires
     (None: any).
     """
-    from pipeline.classify.model.networks import CROP
 
     if window is not None and n != window:
         raise UserError(f"{where}: classifier window is n = {n} frames, but the teleop "
@@ -54,7 +54,6 @@ def deployed_model(path: str | os.PathLike[str]) -> Path:
     models folder, the family chosen on real hands
     (:mod:`pipeline.classify.evaluation.realchoice`: ``real_data.reading`` of its model JSON),
     the LRCN when no choice is recorded. A missing folder or model is a :class:`UserError`."""
-    from study.jsonio import read_json_object
 
     p = Path(path)
     if not p.is_dir():
@@ -84,8 +83,6 @@ def load_classifier(path: str | os.PathLike[str], crop: CropConfig, window: int 
     model runs (auto|cpu|cuda|mps, :func:`pipeline.classify.model.train.resolve_device`; None: CPU).
     """
     import torch
-
-    from pipeline.classify.model.modelfile import load_model, read_meta
 
     p = deployed_model(path)
     st = p.with_suffix(".safetensors") if p.suffix in ("", ".json") else p

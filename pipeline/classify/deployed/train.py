@@ -19,6 +19,7 @@ import numpy as np
 import torch
 
 from pipeline.classify.evaluation.adapt import training_hand_fill
+from pipeline.classify.evaluation.generalise import run_generalisation
 from pipeline.classify.model.augment import (
     AugmentConfig,
     augment_crops,
@@ -36,6 +37,7 @@ from pipeline.classify.model.networks import (
 from pipeline.classify.model.train import TrainConfig, fit, metrics, predict_proba
 from pipeline.classify.search.records import code_hash
 from pipeline.profiles import profile_section
+from study.atomic import write_json
 from study.errors import UserError
 
 #: torch threads of each family's deployed training. Two threads train the paper's CNN to
@@ -296,7 +298,6 @@ def deploy_cli_step(profile: str, data: HandsData, models: Path, tables: Path,
 
     recipes: selection -> trained models (``background.BesideTheGrid.recipes``, which may
     have trained them beside the grid); None trains them here."""
-    from study.atomic import write_json
 
     selected = {f: config_from_dict({k: v for k, v in d.items() if k != "cid"})
                 for f, d in summary["selected"].items() if d}
@@ -321,7 +322,6 @@ def generalisation_cli_step(profile: str, data: HandsData, models: Path, tables:
                             sets: dict[str, Any] | None = None) -> None:
     """After the models: the generalisation protocol (profile ``classifier.generalisation``)
     on its rendered ``sets`` (None: rendered here)."""
-    from pipeline.classify.evaluation.generalise import run_generalisation
 
     res = run_generalisation(profile, data, models, tables, tables.parent / "figures", sets)
     if res is None:

@@ -14,19 +14,22 @@ import math
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Final
+from typing import Any, Final
 
 import numpy as np
 
+from pipeline.classify.config import user_hand
+from pipeline.classify.model.data import HandsData
+from pipeline.classify.model.modelfile import load_model, read_meta
+from pipeline.classify.model.networks import config_from_dict
 from pipeline.classify.model.streaming import classify_bank
+from pipeline.episode import UNKNOWN, open_episode
+from pipeline.gripper_command import GripperConfig
+from pipeline.hands import CropConfig, crop_hand
 from pipeline.synth.handbank import BankCrops
+from study.atomic import write_json
 from study.errors import UserError
 from study.jsonio import read_json
-
-if TYPE_CHECKING:
-    from pipeline.classify.model.data import HandsData
-    from pipeline.gripper_command import GripperConfig
-    from pipeline.hands import CropConfig
 
 FORMAT: Final[str] = "tps-lrcn-teleop/hand-calibration"
 VERSION: Final[int] = 2  # 2 added the crop scale; version 1 files read with scale 1
@@ -202,8 +205,6 @@ def gripper_for(gripper: GripperConfig, threshold: float) -> GripperConfig:
 
 def model_info(path: str | Path) -> dict[str, Any]:
     """What identifies a classifier model file: path, configuration id, dataset hash."""
-    from pipeline.classify.model.modelfile import read_meta
-    from pipeline.classify.model.networks import config_from_dict
 
     meta = read_meta(path)
     return {"path": str(path), "cid": config_from_dict(meta.get("config")).cid,
@@ -212,7 +213,6 @@ def model_info(path: str | Path) -> dict[str, Any]:
 
 def model_reference_fill(path: str | Path) -> float | None:
     """The training crops' closed fill stored with a model (``hand_fill``; None if absent)."""
-    from pipeline.classify.model.modelfile import read_meta
 
     v = (read_meta(path).get("hand_fill") or {}).get("closed")
     return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) \
@@ -228,7 +228,6 @@ def hand_path(map_path: str | Path) -> Path:
 def save_hand_calibration(path: str | Path, participant: str,
                           calibrations: list[HandCalibration]) -> Path:
     """Write ``<participant>.hand.json``: one calibration per classifier model, atomically."""
-    from study.atomic import write_json
 
     write_json(Path(path), {"format": FORMAT, "version": VERSION, "participant": participant,
                             "calibrations": [asdict(c) for c in calibrations]})
@@ -307,7 +306,6 @@ def teleop_hand(gripper: GripperConfig, crop: CropConfig, map_path: str | Path,
 
 def is_hand_prompts(path: str | Path) -> bool:
     """Whether an episode file is a hand-prompt recording (kind hands, ``x.prompts`` hand)."""
-    from pipeline.episode import open_episode
 
     meta = open_episode(path).meta
     return meta.kind == "hands" and meta.extra.get("prompts") == "hand"
@@ -324,8 +322,6 @@ def hand_prompt_cropper(path: str | Path, crop_cfg: CropConfig) -> tuple[Any, Pr
     cuts, and the recording is decoded once (its depth, about 0.4 MB a frame, is kept while
     the cropper lives) instead of once per scale and model.
     """
-    from pipeline.episode import UNKNOWN, open_episode
-    from pipeline.hands import crop_hand
 
     reader = open_episode(path, kind="hands")
     frames = [(fr.depth_mm, fr.joints, fr.label if fr.label != UNKNOWN else -1)
@@ -368,11 +364,8 @@ def hand_calibration_step(hand_paths: list[Path], maps_dir: Path, pids: list[str
     One line per participant without prompts (hand calibration skipped), and one line when
     no classifier model exists yet.
     """
-    from pipeline.classify.config import user_hand
-    from pipeline.classify.model.modelfile import load_model
 
     by_pid: dict[str, Path] = {}
-    from pipeline.episode import open_episode
 
     for p in hand_paths:
         by_pid[open_episode(p).meta.participant] = p

@@ -17,6 +17,7 @@ import numpy as np
 
 from pipeline.classify.config import GeneralisationConfig
 from pipeline.classify.evaluation.cropstats import FEATURES, set_distance, stats_table
+from pipeline.classify.evaluation.generalise import render_sets
 from pipeline.classify.evaluation.realsets import JitterConfig, RealHand, still_crops
 from pipeline.hands import CropConfig
 
@@ -28,7 +29,6 @@ def synthetic_stats(sensors: tuple[str, ...], people: int, frames: int, seed: in
                     crop: CropConfig, jobs: int = 1) -> dict[str, Labelled]:
     """{sensor profile: statistics and labels} of ``people`` simulated people x ``frames``
     frames per profile (the held frames with a valid crop)."""
-    from pipeline.classify.evaluation.generalise import render_sets
 
     first, rest = sensors[0], tuple(sensors[1:])
     cfg = GeneralisationConfig(people=people, frames=frames, sensor_people=people,

@@ -15,21 +15,27 @@ from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Final
+from typing import Any, Final
 
 import numpy as np
 import pandas as pd
 
 from pipeline.classify.config import GeneralisationConfig, UserHand, user_hand
+from pipeline.classify.evaluation.baseline import FractionThreshold
+from pipeline.classify.evaluation.generalise_figures import real_palms_figure, reliability_figure
+from pipeline.classify.evaluation.realchoice import choose_reading, record_choice
+from pipeline.classify.evaluation.realpalms import read_real_palms, score_real_palms
+from pipeline.classify.evaluation.realsets import read_real_sets, score_real_sets
+from pipeline.classify.model.data import HandsData
+from pipeline.classify.model.modelfile import load_model, read_meta
 from pipeline.classify.model.streaming import classify_bank
 from pipeline.gripper_command import GripperConfig, GripperDebouncer
 from pipeline.hands import CropConfig
+from pipeline.profiles import profile_section
 from pipeline.synth.handbank import CLOSED, CLOSING, OPEN, OPENING, render_bank
 from pipeline.synth.participants import sample_participants
 from pipeline.synth.render import SENSORS
-
-if TYPE_CHECKING:
-    from pipeline.classify.model.data import HandsData
+from study.atomic import atomic_path, write_json
 
 FPS: Final[float] = 30.0
 CSV_COLUMNS: Final[tuple[str, ...]] = (
@@ -186,7 +192,6 @@ def submit_rendering(client: Any, profile: str) -> Callable[[], dict[str, Any] |
     ``sets()``, which waits for them (None: the profile has no ``classifier.generalisation``).
     The banks are the same as :func:`render_sets` gives (each is seeded by its participant,
     not by its process)."""
-    from pipeline.profiles import profile_section
 
     if profile_section(profile, "classifier").get("generalisation") is None:
         return lambda: None
@@ -201,7 +206,6 @@ def submit_rendering(client: Any, profile: str) -> Callable[[], dict[str, Any] |
 def protocol_settings(profile: str) -> tuple[GeneralisationConfig, UserHand, int]:
     """(protocol sizes, the user's hand crop and gripper, the ``simulate`` seed whose cohort
     gives the unseen people) of a profile."""
-    from pipeline.profiles import profile_section
 
     cfg = GeneralisationConfig.from_dict(
         profile_section(profile, "classifier").get("generalisation") or {})
@@ -228,7 +232,6 @@ def evaluate_model(model: Any, sets: dict[str, Any], cfg: GeneralisationConfig,
 def baseline_scores_unseen(data: HandsData, sets: dict[str, Any], cfg: GeneralisationConfig
                            ) -> dict[str, Any]:
     """The hand-fraction threshold (fitted on every valid labelled training crop)."""
-    from pipeline.classify.evaluation.baseline import FractionThreshold
 
     idx = data.index
     ok = idx["valid"].to_numpy() & (idx["label"].to_numpy() >= 0)
@@ -265,12 +268,6 @@ def run_generalisation(profile: str, data: HandsData, models: Path, tables: Path
 
     sets: the rendered sets (:func:`render_sets` of the profile's protocol), when already
     rendered; None renders them here."""
-    from pipeline.classify.evaluation.realchoice import choose_reading, record_choice
-    from pipeline.classify.evaluation.realpalms import read_real_palms, score_real_palms
-    from pipeline.classify.evaluation.realsets import read_real_sets, score_real_sets
-    from pipeline.classify.model.modelfile import load_model, read_meta
-    from pipeline.profiles import profile_section
-    from study.atomic import atomic_path, write_json
 
     sec = profile_section(profile, "classifier").get("generalisation")
     if sec is None:  # the record and table are declared outputs of the grid: say why empty
@@ -315,11 +312,6 @@ def run_generalisation(profile: str, data: HandsData, models: Path, tables: Path
     with atomic_path(tables / "generalisation.csv", suffix=".csv") as tmp:
         df.to_csv(tmp, index=False, float_format="%.6g")
     if figures is not None:
-        from pipeline.classify.evaluation.generalise_figures import (
-            real_palms_figure,
-            reliability_figure,
-        )
-
         reliability_figure(result, figures / "classifier_reliability.png")
         if palms is not None:
             real_palms_figure(result, palms, tcfg.crop, figures / "real_open_palms.png")

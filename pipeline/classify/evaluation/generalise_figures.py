@@ -3,17 +3,16 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
-if TYPE_CHECKING:
-    from pipeline.hands import CropConfig
+from pipeline.classify.evaluation.realpalms import real_crop
+from pipeline.hands import CropConfig
+from study.atomic import atomic_path
 
 
 def _save(fig: Any, path: Path) -> None:
-    from study.atomic import atomic_path
-
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_path(path, suffix=".png") as tmp:
         fig.savefig(tmp, dpi=110, bbox_inches="tight", format="png")
@@ -50,8 +49,6 @@ def real_palms_figure(result: dict[str, Any], frames: list[Any], crop_cfg: CropC
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from pipeline.classify.evaluation.realpalms import real_crop
 
     cols = 10
     rows = int(np.ceil(len(frames) / cols))

@@ -15,15 +15,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Final
+from typing import Any, Final
 
 import cv2
 import numpy as np
 
-from pipeline.kinect import Intrinsics
-
-if TYPE_CHECKING:
-    from pipeline.hands import CropConfig
+from pipeline.classify.model.streaming import predict_episode
+from pipeline.hands import HAND, CropConfig, crop_hand
+from pipeline.kinect import N_JOINTS, Intrinsics
 
 REAL_DIR: Final[Path] = (Path(__file__).resolve().parents[3].parent / "shared" / "data"
                          / "real" / "lada-sr305-open-palms")
@@ -76,15 +75,11 @@ def nearest_blob_joint(depth_mm: np.ndarray, intr: Intrinsics) -> np.ndarray | N
 def real_crop(frame: RealFrame, crop_cfg: CropConfig, intr: Intrinsics = SR305) -> Any:
     """The :class:`pipeline.hands.Crop` of a real frame (``crop_hand`` scales K by
     f / f_KinectV2 from ``intr``, :func:`pipeline.hands.focal_scale`)."""
-    from pipeline.hands import CropConfig, crop_hand
-    from pipeline.kinect import N_JOINTS
 
     cfg = crop_cfg if crop_cfg is not None else CropConfig()
     joints = np.full((N_JOINTS, 3), np.nan)
     j = nearest_blob_joint(frame.depth_mm, intr)
     if j is not None:
-        from pipeline.hands import HAND
-
         joints[HAND] = j
     return crop_hand(frame.depth_mm, joints, intr, cfg)
 
@@ -92,7 +87,6 @@ def real_crop(frame: RealFrame, crop_cfg: CropConfig, intr: Intrinsics = SR305) 
 def score_real_palms(model: Any, frames: list[RealFrame], crop_cfg: CropConfig
                      ) -> dict[str, Any]:
     """P(closed) per frame and the fraction of the hand frames read as open (P < 0.5)."""
-    from pipeline.classify.model.streaming import predict_episode
 
     per = []
     for f in frames:

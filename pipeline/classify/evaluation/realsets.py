@@ -21,6 +21,7 @@ import numpy as np
 
 from pipeline.classify.evaluation.realpalms import REAL_DIR as SR305_DIR
 from pipeline.classify.evaluation.realpalms import SR305, nearest_blob_joint, read_real_palms
+from pipeline.classify.model import streaming
 from pipeline.hands import HAND, CropConfig, crop_hand
 from pipeline.kinect import N_JOINTS, Intrinsics
 from pipeline.synth.noise import ou_noise
@@ -139,7 +140,6 @@ def score_real_sets(model: Any, sets: dict[str, list[RealHand]], crop: CropConfi
     as the stream gives it (:func:`pipeline.classify.model.streaming.predict_episode`). None where
     the set has no hand of that class. Also the hand counts.
     """
-    from pipeline.classify.model.streaming import predict_episode
 
     def acc(r: list[bool]) -> float | None:
         return 100.0 * float(np.mean(r)) if r else None
@@ -151,8 +151,8 @@ def score_real_sets(model: Any, sets: dict[str, list[RealHand]], crop: CropConfi
             st = still_crops(h, crop, jitter)
             # a still window: every frame the same crop (predict_episode pads a one-frame
             # episode by repeating it)
-            p_still = [float(predict_episode(model, s[None])[0]) for s in st]
-            p_seq = predict_episode(model, sequence_crops(h, crop, jitter))
+            p_still = [float(streaming.predict_episode(model, s[None])[0]) for s in st]
+            p_seq = streaming.predict_episode(model, sequence_crops(h, crop, jitter))
             right[(h.label, "still")] += [(p >= 0.5) == bool(h.label) for p in p_still]
             right[(h.label, "sequence")] += list((p_seq >= 0.5) == bool(h.label))
 

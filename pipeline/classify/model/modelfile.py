@@ -30,6 +30,7 @@ from pipeline.classify.model.networks import (
     config_from_dict,
     weight_count,
 )
+from pipeline.classify.model.train import resolve_device
 from study.atomic import atomic_path, write_json
 from study.errors import UserError
 from study.jsonio import read_json
@@ -137,6 +138,5 @@ def load_model(path: str | os.PathLike[str], device: str | None = None) -> CNN |
                             "values; expected finite weights")
     model.load_state_dict(tensors)
     if device is not None:
-        from pipeline.classify.model.train import resolve_device
         model.to(resolve_device(device))
     return model.eval()

@@ -10,16 +10,12 @@ Method: docs/classifier.md, *Using a trained model* ("Streaming").
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 import torch
 
 from pipeline.classify.model.networks import CNN, LRCN
 from pipeline.classify.model.train import WindowSet, predict_proba
-
-if TYPE_CHECKING:
-    from pipeline.synth.handbank import BankCrops
+from pipeline.synth.handbank import BankCrops
 
 
 class StreamingClassifier:

@@ -14,6 +14,7 @@ import numpy as np
 from pipeline.simulate.physics.config import MujocoConfig
 from pipeline.simulate.rule_world import PhysicsConfig
 from pipeline.simulate.scene import Scene
+from pipeline.simulate.tasks import initial_cubes, new_world
 from study.errors import UserError
 
 WORLDS: Final[tuple[str, ...]] = ("physics", "rules")
@@ -23,12 +24,11 @@ def make_world(task: Any, scene: Scene, kind: str, rules: PhysicsConfig,
                mujoco_cfg: MujocoConfig, rng: np.random.Generator, fps: float = 30.0,
                keep_frames: bool = False) -> Any:
     """A fresh world of ``kind`` in the task's initial configuration."""
-    from pipeline.simulate.tasks import initial_cubes, new_world
 
     if kind == "rules":
         return new_world(task, scene, rng=rng, cfg=rules)
     if kind == "physics":
-        from pipeline.simulate.physics.mujoco_world import PhysicsWorld
+        from pipeline.simulate.physics.mujoco_world import PhysicsWorld  # loads mujoco
 
         return PhysicsWorld(scene, task.mode, initial_cubes(task, scene), mujoco_cfg, rng=rng,
                             fps=fps, keep_frames=keep_frames)
