@@ -216,7 +216,9 @@ def failures_png(fit: dict[str, Any]) -> bytes:
             p = np.array([r[f"{who}_failed"] / max(r[f"{who}_attempts"], 1) for r in rows])
             lo = np.array([r[f"{who}_ci95"][0] for r in rows])
             hi = np.array([r[f"{who}_ci95"][1] for r in rows])
-            ax.errorbar(x + dx, p, yerr=[p - lo, hi - p], fmt="o", color=col, capsize=3,
+            # Wilson bounds of 0 of n (or n of n) sit a rounding error past p
+            yerr = np.clip([p - lo, hi - p], 0.0, None)
+            ax.errorbar(x + dx, p, yerr=yerr, fmt="o", color=col, capsize=3,
                         label="paper" if who == "paper" else "simulated (joint fit)")
         ax.set_title(f"{m}: paper inside the 5-person interval in {fb[m]['tasks_inside']}/5",
                      fontsize=9)
