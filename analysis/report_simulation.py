@@ -42,8 +42,11 @@ def _n(x: float | None) -> str:
     return "n/a" if x is None else str(int(x))
 
 
-def _ci(lo: float | None, hi: float | None, nd: int = 2) -> str:
-    return f"{fmt(lo, nd)}–{fmt(hi, nd)}"
+def span(lo: float | None, hi: float | None, nd: int = 2) -> str:
+    """'lo–hi' at ``nd`` decimals (a bound a rounding error off 0 reads 0.00)."""
+    def one(v: float | None) -> str:
+        return fmt(v, nd) if v is None else f"{v:.{nd}f}"
+    return f"{one(lo)}–{one(hi)}"
 
 
 # --------------------------------------------------------------------------- findings
@@ -72,7 +75,7 @@ def penalty_finding(fit: dict[str, Any]) -> str:
     return (f"Fitted on NA-PM, the model predicts a TPS-PM − NA-PM difference of "
             f"{fmt(min(diffs), 2)} to {fmt(max(diffs), 2)} s per atomic movement per task; the "
             f"paper's mean paired difference over tasks, {fmt(oe['paper_s_per_atm'], 2)} s, "
-            f"lies {where} that fit's 95 % interval ({_ci(oe['lo95'], oe['hi95'])} s). "
+            f"lies {where} that fit's 95 % interval ({span(oe['lo95'], oe['hi95'])} s). "
             f"Caveat: {caveat}; a fit on one mapping cannot identify a mechanism that acts "
             "on the other mapping only.")
 
@@ -88,7 +91,7 @@ def loto_finding(fit: dict[str, Any]) -> str:
             f"fit chose time × {fmt(th['time'], 2)}, noise × {fmt(th['noise'], 2)}, tracker "
             f"jitter × {fmt(th.get('jitter', th['noise']), 2)}, spread {fmt(th['spread'], 2)}, "
             f"affine {fmt(th['affine'], 2)}, and its 95 % interval of the mean paired "
-            f"difference ({_ci(oe['lo95'], oe['hi95'])} s) {'holds' if oe['inside'] else 'misses'}"
+            f"difference ({span(oe['lo95'], oe['hi95'])} s) {'holds' if oe['inside'] else 'misses'}"
             f" the paper's {fmt(oe['paper_s_per_atm'], 2)} s. Caveat: the grid is coarse and "
             "the simulated pool small (fit.json: config), so a held-out interval is only as "
             "wide as that pool's people allow.")
@@ -122,7 +125,7 @@ def power_finding(paper_power: dict[str, Any], fit: dict[str, Any] | None) -> st
             f"participants for {fmt(100 * paper_power['target_power'], 0)} % power "
             f"({_n(r['n_low'])}–{_n(r['n_high'])} over the SD's 95 % interval); the "
             f"paper's observed effect is {fmt(ov['effect_s_per_atm'], 2)} s (95 % CI "
-            f"{_ci(*ov['effect_ci95'])}). This assumes people vary as the paper's five did "
+            f"{span(*ov['effect_ci95'])}). This assumes people vary as the paper's five did "
             "and leaves the true effect to the reader.")
     if fit is not None:
         ns = [c["n_for_power"] for c in fit["model_says"]["per_task"]
@@ -239,7 +242,7 @@ def hit_table(fit: dict[str, Any]) -> pd.DataFrame:
         for c in r["predicted"]:
             rows.append({"fit on": r["fit_on"], "predicted": r["predict"], "task": c["task"],
                          "paper s/atm": c["paper"], "simulated": c["sim_median"],
-                         "95 % interval": _ci(c["lo95"], c["hi95"]),
+                         "95 % interval": span(c["lo95"], c["hi95"]),
                          "half-width": c["half_width_rel"],
                          "allowed (paper's spread)": c["half_width_at_paper_spread"],
                          "hit": c["hit"]})
@@ -251,7 +254,7 @@ def loto_table(fit: dict[str, Any]) -> pd.DataFrame:
     for c in fit["joint"]["loto"]["cells"]:
         th = c["theta"]
         rows.append({"held-out task": c["task"], "paper TPS−NA s/atm": c["paper_diff"],
-                     "simulated": c["sim_diff"], "95 % interval": _ci(c["lo95"], c["hi95"]),
+                     "simulated": c["sim_diff"], "95 % interval": span(c["lo95"], c["hi95"]),
                      "half-width": c["half_width"],
                      "paper's 5-person half-width": c["half_width_at_paper_spread"],
                      "NA-PM paper / sim": f"{fmt(c['NA-PM']['paper'], 2)} / "
@@ -280,7 +283,7 @@ def power_table(paper_power: dict[str, Any], fit: dict[str, Any] | None) -> pd.D
     for k in tasks:
         v = paper_power["tasks"][k]
         obs[f"task {k}" if k != "overall" else "overall"] = (
-            f"{fmt(v['effect_s_per_atm'], 2)} ({_ci(*v['effect_ci95'])})")
+            f"{fmt(v['effect_s_per_atm'], 2)} ({span(*v['effect_ci95'])})")
     rows.append(obs)
     if fit is not None:
         own: dict[str, Any] = {"true effect s/atm": "model_says: n at the model's effect"}
@@ -297,17 +300,17 @@ def failure_table(fit: dict[str, Any]) -> pd.DataFrame:
         for r in fit["joint"]["failures_by_task"][m]["tasks"]:
             rows.append({"mapping": m, "task": r["task"],
                          "paper failed/attempts": f"{r['paper_failed']}/{r['paper_attempts']}",
-                         "paper 95 % (Wilson)": _ci(*r["paper_ci95"]),
+                         "paper 95 % (Wilson)": span(*r["paper_ci95"]),
                          "simulated failed/attempts": f"{r['sim_failed']}/{r['sim_attempts']}",
-                         "simulated 95 % (Wilson)": _ci(*r["sim_ci95"]),
-                         "5-person study 95 %": _ci(r["study_lo95"], r["study_hi95"], 0),
+                         "simulated 95 % (Wilson)": span(*r["sim_ci95"]),
+                         "5-person study 95 %": span(r["study_lo95"], r["study_hi95"], 0),
                          "paper inside": r["inside"]})
     return pd.DataFrame(rows)
 
 
 def cohort_table(summary: dict[str, Any]) -> pd.DataFrame:
     rows = [{"task": k, "pairs": v.get("n"), "TPS−NA mean s": v.get("mean_diff"),
-             "95 % CI": _ci(*(v.get("ci95") or (None, None))), "p": v.get("p"),
+             "95 % CI": span(*(v.get("ci95") or (None, None))), "p": v.get("p"),
              "failures NA / TPS": (f"{v['failures'][MAPS[0]]} / {v['failures'][MAPS[1]]}"
                                    if "failures" in v else "")}
             for k, v in summary["tasks"].items()]

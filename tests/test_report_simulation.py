@@ -22,3 +22,11 @@ def test_failures_figure_draws_none_and_all_failed():
                                           for m in ("NA-PM", "TPS-PM")}}}
     png = failures_png(fit)
     assert png[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_intervals_read_at_fixed_decimals():
+    from analysis.report_simulation import span
+
+    assert span(*proportion_confint(0, 7, method="wilson")) == "0.00–0.35"
+    assert span(None, 0.5).endswith("–0.50")
+    assert span(0.0, 4.0, 0) == "0–4"
