@@ -3,10 +3,12 @@
 CLF_HANDS := $(HANDS)
 CLF_TABLES := $(REPORTS)/tables
 CLF_MODELS := $(DERIVED)/models
+# both families' model files (teleop and the simulation load the one chosen on real hands)
+CLF_MODEL_FILES := $(addprefix $(CLF_MODELS)/,cnn.safetensors cnn.json lrcn.safetensors lrcn.json)
 CLF_OUT := $(addprefix $(CLF_TABLES)/,cnn_top10.csv cnn_top10.md lrcn_top10.csv lrcn_top10.md \
   lrcn_seqlen.csv lrcn_seqlen.md cnn_grid.csv lrcn_grid.csv classifier_summary.json \
   deployed_models.json generalisation.json generalisation.csv) \
-  $(addprefix $(CLF_MODELS)/,cnn.safetensors cnn.json lrcn.safetensors lrcn.json)
+  $(CLF_MODEL_FILES)
 # (with a classifier.generalisation section the grid also draws
 # reports/figures/classifier_reliability.png, and real_open_palms.png when the real SR305
 # palms of ../shared/data/real are present: optional, so not declared targets)

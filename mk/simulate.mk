@@ -11,12 +11,11 @@ SIM_POOL := $(SIM_DIR)/pool/pool.json
 SIM_POWER := $(addprefix $(SIM_REPORTS)/,power.csv power.json summary.json paper_power.json)
 # paper_power.json reads the paper's participants' trials (their mixed model's variances)
 SIM_PAPER_TRIALS := $(wildcard $(DATA)/participants/*/trials.csv)
-SIM_MODEL := $(DERIVED)/models
-SIM_MODEL_FILES := $(addprefix $(SIM_MODEL)/,cnn.safetensors cnn.json lrcn.safetensors lrcn.json)
+SIM_MODEL := $(CLF_MODELS)
 SIM_RRD := $(REPORTS)/rrd/trial_task3_tps.rrd
 
 # cohort.json is written last, after the participant folders, records and maps.
-$(SIM_COHORT): $(SIMULATE_SRC) $(PROFILE_FILE) $(SIM_MODEL_FILES) | $(INSTALLED)
+$(SIM_COHORT): $(SIMULATE_SRC) $(PROFILE_FILE) $(CLF_MODEL_FILES) | $(INSTALLED)
 	$(PY) -m pipeline simulate cohort --out $(SIM_DIR) --profile "$$PROFILE" --seed "$$SEED" \
 	  --classifier $(SIM_MODEL)
 
@@ -30,7 +29,7 @@ $(SIM_POWER) &: $(SIM_POOL) $(SIM_COHORT) $(POWER_SRC) $(SIM_PAPER_TRIALS) $(PRO
 	  --real $(DATA)/participants
 
 # One attempt of the simulation's first participant (the command's default).
-$(SIM_RRD): $(SIMULATE_SRC) $(PROFILE_FILE) $(SIM_MODEL_FILES) | $(INSTALLED)
+$(SIM_RRD): $(SIMULATE_SRC) $(PROFILE_FILE) $(CLF_MODEL_FILES) | $(INSTALLED)
 	$(PY) -m pipeline simulate trial --task 3 --mapping TPS-PM --profile "$$PROFILE" \
 	  --seed "$$SEED" --classifier $(SIM_MODEL) --rrd $@ --force
 
@@ -43,6 +42,6 @@ ALL_TARGETS += $(SIM_COHORT) $(SIM_POOL) $(SIM_POWER) $(SIM_RRD)
 
 # Physics speed and agreement with the rules, the fit on one mapping's paper timings with its
 # out-of-sample predictions (also reports/simulation/fit.*), failures of the fitted cohort.
-bench/results/simulate.json: $(BENCH_SIMULATE_SRC) $(PROFILE_FILE) $(SIM_MODEL_FILES) | $(INSTALLED)
+bench/results/simulate.json: $(BENCH_SIMULATE_SRC) $(PROFILE_FILE) $(CLF_MODEL_FILES) | $(INSTALLED)
 	$(PY) bench/simulate.py --out $@ --profile "$$PROFILE" --classifier $(SIM_MODEL)
 BENCH_TARGETS += bench/results/simulate.json

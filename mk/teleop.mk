@@ -5,9 +5,8 @@
 # with one line (and retried by the next make, as its files do not exist).
 TELEOP_OUT := $(REPORTS)/teleop
 # the models folder: teleop loads the family chosen there on real hands (docs/classifier.md)
-TELEOP_MODEL := $(DERIVED)/models
-TELEOP_INPUTS := $(EPISODE_INPUTS) $(MAPS)/index.json \
-  $(addprefix $(TELEOP_MODEL)/,cnn.safetensors cnn.json lrcn.safetensors lrcn.json)
+TELEOP_MODEL := $(CLF_MODELS)
+TELEOP_INPUTS := $(EPISODE_INPUTS) $(MAPS)/index.json $(CLF_MODEL_FILES)
 TELEOP_RUNS := $(foreach m,tps napm,$(TELEOP_OUT)/replay_$(m).mcap)
 TELEOP_ALL := $(TELEOP_RUNS) $(foreach m,tps napm,$(TELEOP_OUT)/replay_$(m).latency.json \
   $(TELEOP_OUT)/replay_$(m).summary.json $(REPORTS)/rrd/teleop_$(m).rrd)

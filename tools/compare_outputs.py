@@ -106,15 +106,10 @@ def compare(a: Path, b: Path) -> list[tuple[str, bool, str]]:
     cohorts = sorted(p.relative_to(a).as_posix() for p in (a / "dataset").rglob("cohort.json"))
     if not cohorts:
         rows.append(("cohort.json", False, f"none under {a}/dataset"))
-    for rel in cohorts:
-        if not missing(rel):
-            d = json_diffs(json.loads((a / rel).read_text()), json.loads((b / rel).read_text()))
-            rows.append((rel, not d, "identical" if not d else f"{len(d)} differ: {d[:3]}"))
-    stats = sorted(p.name for p in (a / STATS).glob("*.json"))
+    stats = sorted(f"{STATS}/{p.name}" for p in (a / STATS).glob("*.json"))
     if not stats:
         rows.append((STATS, False, "no stats"))
-    for name in stats:
-        rel = f"{STATS}/{name}"
+    for rel in cohorts + stats:
         if not missing(rel):
             d = json_diffs(json.loads((a / rel).read_text()), json.loads((b / rel).read_text()))
             rows.append((rel, not d, "identical" if not d else f"{len(d)} differ: {d[:3]}"))

@@ -62,7 +62,8 @@ def deployed_model(path: str | os.PathLike[str]) -> Path:
     for fam in FAMILIES:
         js = p / f"{fam}.json"
         if js.is_file():
-            choice = read_json_object(js).get("real_data", {}).get("reading")
+            real = read_json_object(js).get("real_data")
+            choice = real.get("reading") if isinstance(real, dict) else None
             if choice in FAMILIES:
                 reading = choice
                 break
