@@ -97,7 +97,23 @@ def loto_finding(fit: dict[str, Any]) -> str:
             f"difference ({span(oe['lo95'], oe['hi95'])} s) {'holds' if oe['inside'] else 'misses'}"
             f" the paper's {fmt(oe['paper_s_per_atm'], 2)} s. Caveat: the grid is coarse and "
             "the simulated pool small (fit.json: config), so a held-out interval is only as "
-            "wide as that pool's people allow.")
+            "wide as that pool's people allow." + rule_power_sentence(lo))
+
+
+def rule_power_sentence(loto: dict[str, Any]) -> str:
+    """How often the hit rule passes a model equal to the truth (empty for records made
+    before it was measured)."""
+    rp = loto.get("rule_power")
+    if not rp:
+        return ""
+    pm, ex = rp["pool_model"], rp["exact_model"]
+    return (f" The rule itself is strict: a model equal to the truth, with normal people, hits "
+            f"a cell with probability {fmt(pm['hit'], 2)} at this pool of {rp['pool']} "
+            f"({fmt(ex['hit'], 2)} with an exact interval), so it reaches {rp['target']} of "
+            f"{rp['cells']} hits with probability {fmt(pm['target_chance'], 2)}; the allowed "
+            "width is an SD of five values. With that width's upper 95 % bound instead, the "
+            f"model hits {loto['hits_width_ci']} of 5, and a correct model would reach "
+            f"{rp['target']} with probability {fmt(pm['target_chance_width_ci'], 2)}.")
 
 
 def failure_finding(fit: dict[str, Any]) -> str:
@@ -268,7 +284,8 @@ def loto_table(fit: dict[str, Any]) -> pd.DataFrame:
                          f"{fmt(th['time'], 2)}, {fmt(th.get('jitter', th['noise']), 2)}, "
                          f"{fmt(th['spread'], 2)}, {fmt(th.get('affinity', 0.0), 2)}, "
                          f"{fmt(th['affine'], 2)}",
-                     "hit": c["hit"]})
+                     "hit": c["hit"],
+                     "hit (width's 95 % bound)": c.get("hit_width_ci")})
     return pd.DataFrame(rows).round(3)
 
 

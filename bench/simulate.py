@@ -14,8 +14,11 @@ Measured in one run:
   reports/simulation/fit.{json,csv,png}: ``oos_hits_at_paper_spread_*`` (hits: the paper's
   value inside an interval no wider than a 5-person median's at the paper's own spread)
   with their cells ``oos_cells_*``; ``loto_hits`` (leave one task out over both mappings,
-  the paired difference) with ``loto_cells``; ``overall_effect_*`` (the paper's mean paired
-  difference against each fit's interval); ``failures_by_task`` of the joint fit's pool.
+  the paired difference) with ``loto_cells``, ``loto_hits_width_ci`` (the same with the
+  allowed width's upper 95 % bound) and ``loto_rule_power`` (how often either rule passes a
+  model equal to the truth: :mod:`pipeline.simulate.hitrule`); ``overall_effect_*`` (the
+  paper's mean paired difference against each fit's interval); ``failures_by_task`` of the
+  joint fit's pool.
 """
 
 from __future__ import annotations
@@ -166,10 +169,13 @@ def main() -> int:
     joint = doc["joint"]
     res["loto_hits"] = joint["loto"]["hits"]
     res["loto_inside"] = joint["loto"]["inside"]
+    res["loto_hits_width_ci"] = joint["loto"]["hits_width_ci"]
+    res["loto_rule_power"] = joint["loto"]["rule_power"]
     res["loto_widest_over_paper"] = joint["loto"]["widest_over_paper"]
     res["loto_cells"] = [{k: c[k] for k in ("task", "theta", "paper_diff", "sim_diff", "lo95",
                                             "hi95", "half_width", "half_width_at_paper_spread",
-                                            "inside", "hit")} for c in joint["loto"]["cells"]]
+                                            "half_width_allowed_upper95", "inside", "hit",
+                                            "hit_width_ci")} for c in joint["loto"]["cells"]]
     res["fit_theta_joint"] = joint["theta"]
     res["overall_effect_joint"] = joint["overall_effect"]
     res["overall_effect_inside"] = joint["overall_effect"]["inside"]
@@ -181,7 +187,8 @@ def main() -> int:
     res["failed_attempt_fraction_ideal_rules"] = doc["tps_from_na"]["failed_attempt_fraction"]
     print(f"hits at the paper's spread: {res['oos_hits_at_paper_spread_tps_from_na']}/5 TPS "
           f"from NA, {res['oos_hits_at_paper_spread_na_from_tps']}/5 NA from TPS; leave one "
-          f"task out {res['loto_hits']}/5 (inside {res['loto_inside']}/5); overall effect "
+          f"task out {res['loto_hits']}/5 (inside {res['loto_inside']}/5, width within its 95 % "
+          f"bound {res['loto_hits_width_ci']}/5); overall effect "
           f"inside: {res['overall_effect_inside']}; failures per task inside: "
           f"{res['failures_tasks_inside']}")
 

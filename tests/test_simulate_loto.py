@@ -8,13 +8,12 @@ import numpy as np
 import pytest
 
 from pipeline.simulate.config import FitConfig
-from pipeline.simulate.fit import acting
+from pipeline.simulate.fit import acting, order_stat_quantiles
 from pipeline.simulate.loto import (
     difference_half_width,
     failures_by_task,
     joint_loglik,
     leave_one_task_out,
-    order_stat_quantiles,
     paired_cohorts,
     paired_log_sds,
     paper_paired_log_sds,
@@ -184,3 +183,52 @@ def test_joint_fit_recovers_how_much_people_differ_between_the_mappings():
                    affinity=(0.0, 0.3), jobs=1)
     theta, _, _ = joint_fit(t, AffinityPool(), fc, (1, 2, 3, 4, 5))
     assert theta["affinity"] == 0.3
+
+
+def test_a_correct_model_meets_the_width_rule_as_often_as_chi_square_says():
+    # exact interval of a correct model: no wider than the allowed width exactly when the
+    # paper's five spread at least as much as the population, P(χ²₄ ≥ 4)
+    from scipy.stats import chi2
+
+    from pipeline.simulate.hitrule import correct_model_rates
+
+    r = correct_model_rates(None, reps=20000, seed=1)
+    se = 0.5 / np.sqrt(20000)
+    assert abs(r["width"] - chi2.sf(4, 4)) < 4 * se
+    assert abs(r["inside"] - 0.95) < 4 * se
+    assert r["hit"] <= min(r["width"], r["inside"])
+    assert r["hit_width_ci"] >= 0.95 * 0.975 - 4 * se  # the bound's own (1 + 0.95) / 2
+
+
+def test_a_small_pool_under_covers_and_a_bigger_one_less():
+    from pipeline.simulate.hitrule import correct_model_rates
+
+    small = correct_model_rates(5, reps=1500, cohorts=400, seed=2)["inside"]
+    big = correct_model_rates(40, reps=1500, cohorts=400, seed=2)["inside"]
+    assert small < big < 0.96
+
+
+def test_allowed_upper_is_the_chi_square_bound_of_an_sd():
+    from scipy.stats import chi2
+
+    from pipeline.simulate.hitrule import allowed_upper
+
+    assert allowed_upper(1.0) == pytest.approx(np.sqrt(4 / chi2.ppf(0.025, 4)))
+    assert allowed_upper(2.0) == pytest.approx(2 * allowed_upper(1.0))
+
+
+def test_at_least_is_the_binomial_tail():
+    from pipeline.simulate.hitrule import at_least
+
+    assert at_least(5, 5, 0.5) == pytest.approx(1 / 32)
+    assert at_least(4, 5, 0.5) == pytest.approx(6 / 32)
+    assert at_least(0, 5, 0.3) == pytest.approx(1.0)
+
+
+def test_loto_reports_the_rule_power_for_its_pool():
+    res = leave_one_task_out(_targets(1.0, 1.0), FakePool(), FC)
+    rp = res["rule_power"]
+    assert rp["pool"] == 4  # FakePool runs four people
+    for m in ("pool_model", "exact_model"):
+        assert 0 <= rp[m]["target_chance"] <= rp[m]["target_chance_width_ci"] <= 1
+    assert res["hits"] <= res["hits_width_ci"] <= 5

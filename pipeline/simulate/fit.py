@@ -81,21 +81,24 @@ def log_sd(values: Any) -> float:
     return float(np.log(v).std(ddof=1)) if len(v) >= 2 else math.nan
 
 
-def median_half_width(sd: float, n: int = COHORT_N, level: float = 0.95) -> float:
-    """Relative half-width of the ``level`` interval of the median of ``n`` people (n odd)
-    drawn from a log-normal population of between-person log-SD ``sd``: (hi - lo) / 2 over
-    the population median.
-
-    Exact, not simulated: the median of n standard normals is their ((n+1)/2)-th order
-    statistic, whose quantile q is ``norm.ppf(beta.ppf(q, k, n + 1 - k))``.
-    """
+def order_stat_quantiles(n: int = COHORT_N, level: float = 0.95) -> tuple[float, float]:
+    """The ``level`` interval of the median of n standard normals (n odd), exact from the
+    ((n+1)/2)-th order statistic: ``norm.ppf(beta.ppf(q, k, n + 1 - k))``."""
     from scipy.stats import beta, norm
 
-    if not np.isfinite(sd):
-        return math.nan
     k = (n + 1) // 2
     lo, hi = (float(norm.ppf(beta.ppf(q, k, n + 1 - k))) for q in
               ((1 - level) / 2, (1 + level) / 2))
+    return lo, hi
+
+
+def median_half_width(sd: float, n: int = COHORT_N, level: float = 0.95) -> float:
+    """Relative half-width of the ``level`` interval of the median of ``n`` people (n odd)
+    drawn from a log-normal population of between-person log-SD ``sd``: (hi - lo) / 2 over
+    the population median, exact from :func:`order_stat_quantiles`."""
+    if not np.isfinite(sd):
+        return math.nan
+    lo, hi = order_stat_quantiles(n, level)
     return float((math.exp(sd * hi) - math.exp(sd * lo)) / 2)
 
 

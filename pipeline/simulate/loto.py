@@ -3,7 +3,8 @@
 :func:`joint_fit` ranks θ of the TPS-PM grid by the summed likelihood of both mappings' paper
 timings, spreads and failures; :func:`leave_one_task_out` fits on four tasks and predicts the
 fifth's paired TPS-PM − NA-PM difference (s/atm), judged against
-:func:`difference_half_width`; :func:`failures_by_task` compares failed attempts per task.
+:func:`difference_half_width` (and how often that rule passes a correct model:
+:mod:`pipeline.simulate.hitrule`); :func:`failures_by_task` compares failed attempts per task.
 
 Method: docs/simulation.md, *Fitting the participant model to the paper* ("Joint fit and
 leave one task out", "Failures per task").
@@ -25,10 +26,12 @@ from pipeline.simulate.fit import (
     cohort_log_sds,
     cohort_medians,
     log_sd,
+    order_stat_quantiles,
     quietly,
     synthetic_loglik,
     theta_grid,
 )
+from pipeline.simulate.hitrule import allowed_upper, rule_power
 from pipeline.simulate.tasks import MAX_ATTEMPTS
 
 MAPS = ("NA-PM", "TPS-PM")
@@ -37,17 +40,6 @@ MAPS = ("NA-PM", "TPS-PM")
 def _per_atm(sessions: list[dict[str, Any]]) -> np.ndarray:
     """(pool, 5) s per atomic movement of the sessions' timed successes (NaN: none)."""
     return np.array([s["duration_s"] for s in sessions], float) / [ATM[t] for t in TASK_IDS]
-
-
-def order_stat_quantiles(n: int = COHORT_N, level: float = 0.95) -> tuple[float, float]:
-    """The ``level`` interval of the median of n standard normals (n odd), exact from the
-    ((n+1)/2)-th order statistic: ``norm.ppf(beta.ppf(q, k, n + 1 - k))``."""
-    from scipy.stats import beta, norm
-
-    k = (n + 1) // 2
-    lo, hi = (float(norm.ppf(beta.ppf(q, k, n + 1 - k))) for q in
-              ((1 - level) / 2, (1 + level) / 2))
-    return lo, hi
 
 
 def difference_half_width(diffs: Any, n: int = COHORT_N, level: float = 0.95) -> float:
@@ -179,6 +171,9 @@ def leave_one_task_out(targets: dict[str, Any], pool: Pool, fc: FitConfig
                                 "inside": bool(lo <= paper_d <= hi)}
         cell["hit"] = bool(cell["inside"] and np.isfinite(hw_paper)
                            and cell["half_width"] <= hw_paper)
+        cell["half_width_allowed_upper95"] = allowed_upper(hw_paper)
+        cell["hit_width_ci"] = bool(cell["inside"] and np.isfinite(hw_paper)
+                                    and cell["half_width"] <= allowed_upper(hw_paper))
         for m in MAPS:
             mlo, mmid, mhi = _interval(c[m][:, k])
             cell[m] = {"paper": float(targets[m]["median_per_atm"][k]), "sim_median": mmid,
@@ -187,6 +182,8 @@ def leave_one_task_out(targets: dict[str, Any], pool: Pool, fc: FitConfig
     ratios = [c["half_width"] / c["half_width_at_paper_spread"] for c in cells
               if c["half_width_at_paper_spread"] > 0]  # NaN compares False: left out
     return {"cells": cells, "hits": int(sum(c["hit"] for c in cells)),
+            "hits_width_ci": int(sum(c["hit_width_ci"] for c in cells)),
+            "rule_power": rule_power(len(sess["NA-PM"]), seed=fc.seed),  # pool size
             "inside": int(sum(c["inside"] for c in cells)),
             "widest_over_paper": float(max(ratios)) if ratios else None}
 
