@@ -54,11 +54,7 @@ def test_real_palms_are_cut_with_the_scaled_crop_constant():
 
 
 @needs_data
-@pytest.mark.parametrize("family", [
-    pytest.param("cnn", marks=pytest.mark.xfail(
-        reason="issue 34, open: the quick profile's deployed CNN trained on pipeline.synth/3 "
-               "episodes reads 16 of the 18 real palms open (target 17)", strict=False)),
-    "lrcn"])
+@pytest.mark.parametrize("family", ["cnn", "lrcn"])
 def test_deployed_models_read_the_real_open_palms_as_open(family):
     path = MODELS / f"{family}.safetensors"
     if not path.is_file():
