@@ -12,7 +12,7 @@ sample of n, the model either exact or a pool of ``pool`` people from the same t
 interval is the percentile interval of medians of n resampled from it, as
 :func:`pipeline.simulate.loto.paired_cohorts` computes it. Beside it, the same rule with
 the allowed width's upper 95 % confidence bound (:func:`allowed_upper`), which a correct
-model meets in about 19 of 20 cells.
+exact model meets in about 92 % of cells.
 """
 
 from __future__ import annotations
@@ -37,7 +37,8 @@ def correct_model_rates(pool: int | None, n: int = COHORT_N, level: float = 0.95
     q_lo, q_hi = order_stat_quantiles(n, level)
     paper = rng.standard_normal((reps, n))
     p_med = np.median(paper, axis=1)
-    allowed = paper.std(axis=1, ddof=1) * (q_hi - q_lo) / 2  # (reps,)
+    # (reps,) loto.difference_half_width of each paper cohort, vectorised
+    allowed = paper.std(axis=1, ddof=1) * (q_hi - q_lo) / 2
     if pool is None:
         lo, hi = np.full(reps, q_lo), np.full(reps, q_hi)
     else:

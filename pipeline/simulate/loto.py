@@ -171,9 +171,9 @@ def leave_one_task_out(targets: dict[str, Any], pool: Pool, fc: FitConfig
                                 "inside": bool(lo <= paper_d <= hi)}
         cell["hit"] = bool(cell["inside"] and np.isfinite(hw_paper)
                            and cell["half_width"] <= hw_paper)
-        cell["half_width_allowed_upper95"] = allowed_upper(hw_paper)
+        cell["half_width_allowed_upper95"] = upper = allowed_upper(hw_paper)
         cell["hit_width_ci"] = bool(cell["inside"] and np.isfinite(hw_paper)
-                                    and cell["half_width"] <= allowed_upper(hw_paper))
+                                    and cell["half_width"] <= upper)
         for m in MAPS:
             mlo, mmid, mhi = _interval(c[m][:, k])
             cell[m] = {"paper": float(targets[m]["median_per_atm"][k]), "sim_median": mmid,
