@@ -23,6 +23,35 @@ def test_default_shape_is_the_original_hand():
     assert DEFAULT_SHAPE == HandShape()
 
 
+def test_open_fingers_fan_out_and_more_spread_fans_them_wider():
+    """Abduction moves each finger away from the middle finger: the gaps between neighbouring
+    fingertips are wider than between their bases, and grow with ``spread``."""
+    person = sample_people(1, seed=0)[0]
+
+    def tip_gaps(spread: float) -> np.ndarray:
+        a, b, _ = _hand_parts(person, 0.0, HandShape(spread=spread))
+        fingers = 9 + 3 * np.arange(4)  # the first phalanx of index..little
+        base_x, tip_x = a[fingers, 0], b[fingers + 2, 0]
+        return np.abs(np.diff(tip_x)) - np.abs(np.diff(base_x))
+
+    assert np.all(tip_gaps(1.0) > 0)
+    assert np.all(tip_gaps(1.6) > tip_gaps(1.0))
+    assert np.allclose(tip_gaps(0.0), 0.0, atol=1e-9)  # together: parallel fingers
+
+
+def test_the_default_open_hand_presses_its_fingers_together():
+    """The upright default hand (spread -1) is the mirror of the fanned one: its tips lean
+    towards the middle finger by the same angles, so they are closer than the knuckles."""
+    person = sample_people(1, seed=0)[0]
+    fingers = 9 + 3 * np.arange(4)
+    a, b, _ = _hand_parts(person, 0.0)
+    assert np.all(np.abs(np.diff(b[fingers + 2, 0])) < np.abs(np.diff(a[fingers, 0])))
+    fanned = _hand_parts(person, 0.0, HandShape(spread=1.0))
+    lean = b[fingers + 2, 0] - a[fingers, 0]
+    assert np.allclose(lean, -(fanned[1][fingers + 2, 0] - fanned[0][fingers, 0]))
+    assert DomainConfig().spread == (-1.0, 1.6)  # the randomised hand spans both
+
+
 def test_drawn_factors_lie_in_their_ranges():
     cfg = DomainConfig(sensors={"kinect_v2": 1.0, "stereo": 1.0}, appearance_p=1.0)
     people = sample_people(5, seed=0)

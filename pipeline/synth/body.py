@@ -31,7 +31,7 @@ _FIST_FLEXION = np.deg2rad([85.0, 100.0, 65.0])
 # Finger lengths (fraction of hand length) index, middle, ring, little; phalanx split.
 _FINGER_LENGTH = np.array([0.40, 0.45, 0.42, 0.34])
 _PHALANX_SPLIT = np.array([0.45, 0.31, 0.24])
-_FINGER_SPREAD = np.deg2rad([9.0, 2.0, -5.0, -13.0])  # abduction of an open hand
+_FINGER_SPREAD = np.deg2rad([9.0, 2.0, -5.0, -13.0])  # abduction of a fanned open hand
 _N_PALM = 9  # the first parts of a hand are its palm spheres
 _PALM_RELIEF = 0.35  # the palm is a flat slab, not a row of balls
 
@@ -69,7 +69,9 @@ class HandShape:
     spin: in-plane rotation of the hand about the torso's forward axis, rad (0 = fingers up);
     curl: (4,) extra flexion of index..little as a fraction of the remaining range (partial
         curls of an open hand; a finger at closure c is drawn at c + curl (1 - c));
-    spread: factor on the open hand's finger abduction (0 = together, 1 = default);
+    spread: factor on the open hand's finger abduction: 1 fans the fingers out from the
+        middle finger, 0 holds them parallel, -1 (the default) presses them together so that
+        the tips touch (docs/synthetic-data.md, *Body and hand*, why that is the default);
     finger_scale: factor on finger lengths; thumb_deg: angle of the open thumb from the
         fingers (small = tucked along the palm, 50 = default, 75 = out);
     forearm_scale: factor on the forearm's radius (sleeves, muscle);
@@ -79,7 +81,7 @@ class HandShape:
 
     spin: float = 0.0
     curl: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
-    spread: float = 1.0
+    spread: float = -1.0
     finger_scale: float = 1.0
     thumb_deg: float = 50.0
     forearm_scale: float = 1.0
@@ -166,7 +168,7 @@ def _hand_parts(person: Person, closure: float,
         flex = fingers[k] * _FIST_FLEXION
         base = np.array([(0.375 - 0.25 * k) * W, palm_len, 0.0])
         spread = _FINGER_SPREAD[k] * shape.spread * (1.0 - fingers[k])
-        direction = np.array([np.sin(-spread), np.cos(spread), 0.0])
+        direction = np.array([np.sin(spread), np.cos(spread), 0.0])
         angle = 0.0
         p = base
         for j in range(3):

@@ -28,6 +28,7 @@ Distance = Annotated[float, Interval(ge=0.2, le=10.0)]  # metres from the camera
 Degrees = Annotated[float, Interval(ge=0.0, le=180.0)]
 SignedDegrees = Annotated[float, Interval(ge=-90.0, le=90.0)]
 Factor = Annotated[float, Interval(gt=0.0, le=5.0)]  # a size factor
+Abduction = Annotated[float, Interval(ge=-1.5, le=3.0)]  # factor on the fingers' fan
 Radius = Annotated[float, Interval(gt=0.0, le=0.2)]  # metres
 HandLength = Annotated[float, Interval(ge=0.05, le=0.4)]  # metres, wrist to fingertip
 Weight = Annotated[float, Interval(ge=0.0, le=1e6)]  # relative weight of a sensor profile
@@ -55,8 +56,8 @@ class DomainConfig:
     #                        sideways, away)
     flexion_deg: tuple[SignedDegrees, SignedDegrees] = (-30.0, 40.0)  # wrist flexion,
     #                        episode base, uniform
-    spread: tuple[Factor, Factor] = (0.3, 1.6)  # finger abduction factor (together ..
-    #                        spread)
+    spread: tuple[Abduction, Abduction] = (-1.0, 1.6)  # finger abduction factor (pressed
+    #                        together .. fanned out)
     curl_max: Probability = 0.3  # partial curl of each finger when open, uniform 0 .. this
     curl_p: Probability = 0.3  # chance that an episode's open hand has partial curls
     thumb_deg: tuple[Degrees, Degrees] = (20.0, 70.0)  # open thumb angle (tucked .. out)

@@ -32,7 +32,7 @@ from pipeline.synth.render import (
     splat_capsules,
 )
 
-GENERATOR = "pipeline.synth/3"
+GENERATOR = "pipeline.synth/4"
 
 Rate = Annotated[float, Interval(ge=0.0, le=10.0)]  # events per second
 
