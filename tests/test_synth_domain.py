@@ -6,7 +6,14 @@ import numpy as np
 import pytest
 
 from pipeline.kinect import JOINT, KINECT_V2
-from pipeline.synth.body import DEFAULT_SHAPE, BodyPose, HandShape, _hand_parts, pose_body
+from pipeline.synth.body import (
+    _N_PALM,
+    DEFAULT_SHAPE,
+    BodyPose,
+    HandShape,
+    _hand_parts,
+    pose_body,
+)
 from pipeline.synth.domain import DomainConfig, draw_domain, teleop_points
 from pipeline.synth.episodes import SynthConfig, generate_episode
 from pipeline.synth.people import sample_people
@@ -23,6 +30,9 @@ def test_default_shape_is_the_original_hand():
     assert DEFAULT_SHAPE == HandShape()
 
 
+FINGERS = _N_PALM + 3 * np.arange(4)  # the first phalanx of index..little in _hand_parts
+
+
 def test_open_fingers_fan_out_and_more_spread_fans_them_wider():
     """Abduction moves each finger away from the middle finger: the gaps between neighbouring
     fingertips are wider than between their bases, and grow with ``spread``."""
@@ -30,8 +40,7 @@ def test_open_fingers_fan_out_and_more_spread_fans_them_wider():
 
     def tip_gaps(spread: float) -> np.ndarray:
         a, b, _ = _hand_parts(person, 0.0, HandShape(spread=spread))
-        fingers = 9 + 3 * np.arange(4)  # the first phalanx of index..little
-        base_x, tip_x = a[fingers, 0], b[fingers + 2, 0]
+        base_x, tip_x = a[FINGERS, 0], b[FINGERS + 2, 0]
         return np.abs(np.diff(tip_x)) - np.abs(np.diff(base_x))
 
     assert np.all(tip_gaps(1.0) > 0)
@@ -43,12 +52,11 @@ def test_the_default_open_hand_presses_its_fingers_together():
     """The upright default hand (spread -1) is the mirror of the fanned one: its tips lean
     towards the middle finger by the same angles, so they are closer than the knuckles."""
     person = sample_people(1, seed=0)[0]
-    fingers = 9 + 3 * np.arange(4)
     a, b, _ = _hand_parts(person, 0.0)
-    assert np.all(np.abs(np.diff(b[fingers + 2, 0])) < np.abs(np.diff(a[fingers, 0])))
+    assert np.all(np.abs(np.diff(b[FINGERS + 2, 0])) < np.abs(np.diff(a[FINGERS, 0])))
     fanned = _hand_parts(person, 0.0, HandShape(spread=1.0))
-    lean = b[fingers + 2, 0] - a[fingers, 0]
-    assert np.allclose(lean, -(fanned[1][fingers + 2, 0] - fanned[0][fingers, 0]))
+    lean = b[FINGERS + 2, 0] - a[FINGERS, 0]
+    assert np.allclose(lean, -(fanned[1][FINGERS + 2, 0] - fanned[0][FINGERS, 0]))
     assert DomainConfig().spread == (-1.0, 1.6)  # the randomised hand spans both
 
 

@@ -71,7 +71,8 @@ class HandShape:
         curls of an open hand; a finger at closure c is drawn at c + curl (1 - c));
     spread: factor on the open hand's finger abduction: 1 fans the fingers out from the
         middle finger, 0 holds them parallel, -1 (the default) presses them together so that
-        the tips touch (docs/synthetic-data.md, *Body and hand*, why that is the default);
+        the tips touch (why that is the default: docs/synthetic-data.md, *Why the upright
+        hand presses its fingers together*);
     finger_scale: factor on finger lengths; thumb_deg: angle of the open thumb from the
         fingers (small = tucked along the palm, 50 = default, 75 = out);
     forearm_scale: factor on the forearm's radius (sleeves, muscle);
